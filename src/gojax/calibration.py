@@ -881,18 +881,11 @@ def spherical_version(model: Model) -> Model:
 
 
 def _solve_lazy(model, markers, settings, q_init):
-    """KKT first; the augmented-Lagrangian fallback ("auto") only when some frame needs it,
-    so that it is compiled only then."""
-    from .solver import SUCCESS, TOO_FEW_MARKERS, SolverSettings, solve
+    """:func:`gojax.solve`; its "auto" method compiles the KKT/augmented-Lagrangian
+    fallback only when some frame needs it."""
+    from .solver import solve
 
-    settings = settings or SolverSettings()
-    if settings.method != "auto":
-        return solve(model, markers, settings, q_init=q_init)
-    sol = solve(model, markers, settings, method="kkt", q_init=q_init)
-    res = np.asarray(sol.result)
-    if np.all((res == SUCCESS) | (res == TOO_FEW_MARKERS)):
-        return sol
-    return solve(model, markers, settings, method="auto", q_init=q_init)
+    return solve(model, markers, settings, q_init=q_init)
 
 
 def padded_model(model: Model, slots: int = 8):
@@ -949,8 +942,8 @@ def solve_staged(
     tibia dislocated: marker errors of 50-150 mm in some frames). With ``staged`` ("auto":
     when the model has a P joint), the trial is first solved with spherical knee and
     ankle (:func:`spherical_version`, always well posed), and that solution is the
-    initial guess of the final solve. Both stages run Newton-KKT first and compile the
-    augmented-Lagrangian fallback only for trials that need it.
+    initial guess of the final solve. Both stages run the fast SQP first and compile the
+    KKT/augmented-Lagrangian fallback only for trials that need it.
 
     Args:
         model: the model; trial: a :class:`~gojax.Trial` (metres, matched by label) or a

@@ -13,9 +13,14 @@ together in one jitted call. Two methods, both built on optimistix:
     ``mu`` growing) around :func:`optimistix.least_squares` with
     :class:`optimistix.GaussNewton` on ``[sqrt(w) (r_M - N Q); sqrt(mu) (Phi + lambda/mu)]``.
     Survives redundant constraints, where the KKT matrix is singular.
+``"sqp"``
+    Gauss-Newton sequential quadratic programming on the rigid-segment manifold, all
+    frames in lock-step with a block-structured linear solve (:mod:`gojax.sqp`). The
+    fastest by an order of magnitude; converges linearly, to the same point.
 ``"auto"`` (default)
-    KKT, then the augmented Lagrangian for the frames where KKT did not converge
-    (a singular KKT matrix, a poor start).
+    ``"sqp"``, then for the frames it did not converge on, KKT and, where KKT fails too
+    (a singular KKT matrix, a poor start), the augmented Lagrangian. Called with concrete
+    arrays, :func:`solve` runs (and compiles) the fallback only when some frame needs it.
 
 Every Jacobian and Hessian comes from autodiff. Per-frame outcomes are reported as
 result codes (see :data:`RESULT_NAMES`), never by an exception inside jit.
@@ -36,6 +41,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from .initial import initial_guess
 from .model import Model, _frame_constraints, _frame_markers
+from .sqp import solve_sqp
 from .trial import Trial, as_marker_array
 
 __all__ = [
@@ -58,7 +64,9 @@ RESULT_NAMES = {
     TOO_FEW_MARKERS: "a segment had fewer than 3 non-collinear visible markers in this frame (q is NaN)",
 }
 
-METHODS = ("auto", "kkt", "al")
+METHODS = ("auto", "sqp", "kkt", "al")
+# "kkt+al": KKT, then the augmented Lagrangian where it failed (the fallback of "auto")
+_INTERNAL_METHODS = ("kkt+al",)
 BATCHINGS = ("vmap", "map", "scan")
 
 
@@ -66,7 +74,7 @@ class SolverSettings(eqx.Module):
     """Settings of :func:`solve` (all static: changing one recompiles).
 
     Attributes:
-        method: "auto", "kkt" or "al" (see the module docstring).
+        method: "auto", "sqp", "kkt" or "al" (see the module docstring).
         batching: how frames are batched: "vmap" (all frames in lock-step),
             "map" (``lax.map``, one frame after another, or ``map_batch_size`` at a time),
             "scan" (``lax.scan``, each frame warm-started from the previous solution).
@@ -74,6 +82,14 @@ class SolverSettings(eqx.Module):
             m, m^2, unitless; see ``Model.constraint_names``).
         stationarity_tol: absolute tolerance of the KKT residual (Newton's stop rule).
         max_steps: Newton steps on the KKT conditions.
+        sqp_step_tol: ``"sqp"`` stops a frame when its last step moved no segment by
+            more than this (metres and radians); the error left in ``q`` is about 1/50
+            of it, and the frame converged only if then ``max |Phi| <= constraint_tol``.
+        sqp_max_steps: iterations of ``"sqp"``.
+        sqp_max_step: the longest step of ``"sqp"``: a segment rotates by at most this
+            (rad) and moves by at most this (m) per iteration.
+        sqp_chunk_frames: ``"sqp"`` solves longer trials this many frames at a time
+            (the fastest size on a CPU; None: all at once).
         al_outer_steps: multiplier updates of the augmented Lagrangian.
         al_inner_steps: Gauss-Newton steps per augmented-Lagrangian subproblem.
         al_penalty, al_penalty_growth, al_penalty_max: the penalty ``mu`` schedule.
@@ -87,6 +103,10 @@ class SolverSettings(eqx.Module):
     constraint_tol: float = eqx.field(static=True, default=1e-10)
     stationarity_tol: float = eqx.field(static=True, default=1e-12)
     max_steps: int = eqx.field(static=True, default=50)
+    sqp_step_tol: float = eqx.field(static=True, default=1e-7)
+    sqp_max_steps: int = eqx.field(static=True, default=30)
+    sqp_max_step: float = eqx.field(static=True, default=0.05)
+    sqp_chunk_frames: int | None = eqx.field(static=True, default=1024)
     al_outer_steps: int = eqx.field(static=True, default=30)
     al_inner_steps: int = eqx.field(static=True, default=50)
     al_penalty: float = eqx.field(static=True, default=1e6)
@@ -97,7 +117,7 @@ class SolverSettings(eqx.Module):
     map_batch_size: int | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
-        if self.method not in METHODS:
+        if self.method not in METHODS + _INTERNAL_METHODS:
             raise ValueError(f"unknown method {self.method!r}; choose one of {METHODS}")
         if self.batching not in BATCHINGS:
             raise ValueError(f"unknown batching {self.batching!r}; choose one of {BATCHINGS}")
@@ -293,6 +313,22 @@ def _implicit_bwd(res, q_bar):
 _implicit_q.defvjp(_implicit_fwd, _implicit_bwd)
 
 
+def _kkt_then_al(model, settings, q0, lam0, m, weights, frame_ok):
+    q, lam, code, steps = _batched(_kkt_frame, model, settings, q0, lam0, m, weights)
+    need = (code != SUCCESS) & frame_ok
+
+    def run_al(_):
+        q2, lam2, code2, steps2 = _batched(_al_frame, model, settings, q0, lam0, m, weights)
+        return (
+            jnp.where(need[:, None, None], q2, q),
+            jnp.where(need[:, None], lam2, lam),
+            jnp.where(need, code2, code),
+            jnp.where(need, steps + steps2, steps),
+        )
+
+    return jax.lax.cond(jnp.any(need), run_al, lambda _: (q, lam, code, steps), None) + (need,)
+
+
 @eqx.filter_jit
 def _solve_arrays(model: Model, settings: SolverSettings, markers, q_init):
     differentiable = model
@@ -317,27 +353,33 @@ def _solve_arrays(model: Model, settings: SolverSettings, markers, q_init):
     weights = jnp.where(frame_ok[:, None], weights, model.marker_weights[None, :])
     lam0 = jnp.zeros((F, model.n_constraints), dtype=q0.dtype)
 
+    fallback = jnp.zeros(F, dtype=bool)
     if settings.method == "al":
         q, lam, code, steps = _batched(_al_frame, model, settings, q0, lam0, m, weights)
-        fallback = jnp.zeros(F, dtype=bool)
-    else:
+    elif settings.method == "kkt":
         q, lam, code, steps = _batched(_kkt_frame, model, settings, q0, lam0, m, weights)
-        fallback = jnp.zeros(F, dtype=bool)
-        if settings.method == "auto":
-            need = (code != SUCCESS) & frame_ok
+    elif settings.method in ("sqp", "auto"):
+        q, lam, code, steps = solve_sqp(
+            model, q0, m, weights,
+            constraint_tol=settings.constraint_tol, step_tol=settings.sqp_step_tol, max_steps=settings.sqp_max_steps,
+            chunk_frames=settings.sqp_chunk_frames, max_step=settings.sqp_max_step,
+        )
+    else:  # "kkt+al": KKT, then the augmented Lagrangian where KKT failed
+        q, lam, code, steps, fallback = _kkt_then_al(model, settings, q0, lam0, m, weights, frame_ok)
+    if settings.method == "auto":
+        need = (code != SUCCESS) & frame_ok
 
-            def run_fallback(_):
-                q2, lam2, code2, steps2 = _batched(_al_frame, model, settings, q0, lam0, m, weights)
-                sel = need
-                return (
-                    jnp.where(sel[:, None, None], q2, q),
-                    jnp.where(sel[:, None], lam2, lam),
-                    jnp.where(sel, code2, code),
-                    jnp.where(sel, steps + steps2, steps),
-                )
+        def run_fallback(_):
+            q2, lam2, code2, steps2, _ = _kkt_then_al(model, settings, q0, lam0, m, weights, frame_ok)
+            return (
+                jnp.where(need[:, None, None], q2, q),
+                jnp.where(need[:, None], lam2, lam),
+                jnp.where(need, code2, code),
+                jnp.where(need, steps + steps2, steps),
+            )
 
-            q, lam, code, steps = jax.lax.cond(jnp.any(need), run_fallback, lambda _: (q, lam, code, steps), None)
-            fallback = need
+        q, lam, code, steps = jax.lax.cond(jnp.any(need), run_fallback, lambda _: (q, lam, code, steps), None)
+        fallback = need
 
     ok = (code == SUCCESS) & frame_ok
     m_diff = jnp.where(visible[..., None], markers_diff, 0.0)
@@ -396,7 +438,53 @@ def solve(
         q_init = jnp.asarray(q_init, dtype=float)
         if q_init.shape != (markers.shape[0], model.n_segments, 12):
             raise ValueError(f"q_init must have shape {(markers.shape[0], model.n_segments, 12)}, got {q_init.shape}")
-    return _solve_arrays(model, settings, jnp.asarray(markers), q_init)
+    markers = jnp.asarray(markers)
+    if settings.method != "auto" or _traced(model, markers, q_init):
+        return _solve_arrays(model, settings, markers, q_init)
+    # "auto" with concrete arrays: the fast path for every frame, then the KKT/AL
+    # fallback compiled and run only for the frames that need it.
+    fast = _solve_arrays(model, _with(settings, method="sqp"), markers, q_init)
+    need = np.flatnonzero(np.asarray((fast.result != SUCCESS) & (fast.result != TOO_FEW_MARKERS)))
+    if need.size == 0:
+        return fast
+    return _merge_fallback(model, settings, markers, q_init, fast, need)
+
+
+def _traced(*trees) -> bool:
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(trees))
+
+
+def _with(settings: SolverSettings, **changes) -> SolverSettings:
+    return SolverSettings(**{**_settings_dict(settings), **changes})
+
+
+def _bucket(n: int) -> int:
+    """Fallback batches are padded to a power of two (at least 8), so that a trial's
+    failing frames reuse a handful of compiled sizes."""
+    return max(8, 1 << (int(n) - 1).bit_length())
+
+
+def _merge_fallback(model, settings, markers, q_init, fast: Solution, need: np.ndarray) -> Solution:
+    pad = np.concatenate([need, np.full(_bucket(need.size) - need.size, need[0])])
+    sub_init = None if q_init is None else q_init[pad]
+    slow = _solve_arrays(model, _with(settings, method="kkt+al"), markers[pad], sub_init)
+    k = need.size
+    idx = jnp.asarray(need)
+
+    def put(a, b):
+        return a.at[idx].set(b[:k])
+
+    steps = put(fast.steps, fast.steps[idx] + slow.steps[:k])
+    return Solution(
+        q=put(fast.q, slow.q),
+        converged=put(fast.converged, slow.converged),
+        result=put(fast.result, slow.result),
+        steps=steps,
+        constraint_residual=put(fast.constraint_residual, slow.constraint_residual),
+        marker_residual=put(fast.marker_residual, slow.marker_residual),
+        multipliers=put(fast.multipliers, slow.multipliers),
+        used_fallback=fast.used_fallback.at[idx].set(True),
+    )
 
 
 def _settings_dict(settings: SolverSettings) -> dict:

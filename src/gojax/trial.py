@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import jax
 import numpy as np
 
 __all__ = ["Trial", "as_marker_array"]
@@ -72,7 +73,7 @@ class Trial:
         return Trial(self.markers[sl], self.labels, self.rate, self.time[sl], dict(self.events), self.name)
 
 
-def as_marker_array(trial, model) -> np.ndarray:
+def as_marker_array(trial, model):
     """Marker array ``[F, M, 3]`` in the model's marker order, validated.
 
     ``trial`` is a :class:`Trial` (matched by label) or an array already in the
@@ -80,6 +81,12 @@ def as_marker_array(trial, model) -> np.ndarray:
     """
     if isinstance(trial, Trial):
         markers = trial.select(model.marker_labels)
+    elif isinstance(trial, jax.core.Tracer):
+        # inside jit/grad: only the shape can be checked, the units cannot
+        markers = trial[None] if trial.ndim == 2 else trial
+        if markers.ndim != 3 or markers.shape[1:] != (model.n_markers, 3) or markers.shape[0] == 0:
+            raise ValueError(f"markers must have shape [frames, {model.n_markers}, 3] in metres, got {trial.shape}")
+        return markers
     else:
         markers = np.asarray(trial, dtype=float)
         if markers.ndim == 2 and markers.shape == (model.n_markers, 3):

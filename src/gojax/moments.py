@@ -1,0 +1,65 @@
+"""Marker moments: the sufficient statistics of the marker objective of every frame.
+
+For each frame and segment, the weighted markers enter the least-squares objective only
+through a few moments of their natural coordinates ``n`` and measured positions ``m``:
+the total weight ``W``, the mean ``n_bar``, and the second moments ``sum w dn dn^T`` and
+``sum w dn m^T`` with ``dn = n - n_bar``. They give the initial pose of each segment
+(:mod:`gojax.initial`) and the gradient and Gauss-Newton Hessian of the fast solver
+(:mod:`gojax.sqp`) without touching the markers again.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+__all__ = ["MarkerMoments", "marker_moments"]
+
+
+class MarkerMoments(eqx.Module):
+    """Per-frame, per-segment moments of the visible markers (all ``[F, S, ...]``).
+
+    Attributes:
+        weight: total weight ``W`` of the segment's visible markers.
+        count: number of visible (weighted) markers.
+        mean_coords: weighted mean natural coordinates ``n_bar`` (the marker centroid is
+            ``rP + n_bar1 u + n_bar2 v + n_bar3 w``).
+        coords_moment: ``sum w dn dn^T`` with ``dn = n - n_bar`` (3x3).
+        cross_moment: ``sum w dn_j m^T`` (3x3, metres; row j).
+        measured_mean: weighted mean measured position (metres).
+    """
+
+    weight: Float[Array, "F S"]
+    count: Float[Array, "F S"]
+    mean_coords: Float[Array, "F S 3"]
+    coords_moment: Float[Array, "F S 3 3"]
+    cross_moment: Float[Array, "F S 3 3"]
+    measured_mean: Float[Array, "F S 3"]
+
+
+def marker_moments(model, markers: Float[Array, "F M 3"], weights: Float[Array, "F M"]) -> MarkerMoments:
+    """The moments of every frame and segment of ``model``.
+
+    ``weights`` must be zero where a marker is missing; its position may then hold any
+    finite value.
+    """
+    seg = np.asarray(model.marker_segment, dtype=int)
+    out = []
+    for s in range(model.n_segments):
+        idx = np.flatnonzero(seg == s)
+        w = weights[:, idx]  # [F, k]
+        n = model.marker_coords[idx]  # [k, 3]
+        m = markers[:, idx]  # [F, k, 3]
+        W = jnp.sum(w, axis=-1)
+        safe = jnp.where(W > 0, W, 1.0)[:, None]
+        n_bar = (w @ n) / safe
+        m_bar = jnp.sum(w[..., None] * m, axis=1) / safe
+        dn = n[None] - n_bar[:, None]  # [F, k, 3]
+        wdn = w[..., None] * dn
+        M = jnp.sum(wdn[..., :, None] * dn[..., None, :], axis=1)
+        P = jnp.sum(wdn[..., :, None] * m[..., None, :], axis=1)
+        out.append((W, jnp.sum(w > 0, axis=-1).astype(markers.dtype), n_bar, M, P, m_bar))
+    W, count, n_bar, M, P, m_bar = (jnp.stack(x, axis=1) for x in zip(*out))
+    return MarkerMoments(weight=W, count=count, mean_coords=n_bar, coords_moment=M, cross_moment=P, measured_mean=m_bar)

@@ -1,0 +1,145 @@
+"""The fast path (Gauss-Newton SQP on the rigid-segment manifold) against independent references:
+the optimistix KKT-Newton solution, autodiff and finite differences of the objective and the
+constraints, and the fallback to the robust methods."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gojax as gj
+from gojax import sqp
+from gojax.initial import initial_guess
+from gojax.model import _frame_markers
+from gojax.solver import NOT_CONVERGED, SUCCESS
+
+ALL_MODELS = ["SSS", "USS", "PSS", "SHS", "SPS", "UHS", "PPS"]
+
+
+@pytest.mark.parametrize("joints", ALL_MODELS)
+def test_sqp_reaches_the_kkt_solution(joints):
+    """Same optimum as Newton on the KKT conditions, multipliers included, on noisy data."""
+    model, trial, _ = gj.synthetic.walking_trial(joints=joints, n_frames=120, noise_mm=1.0, sta_mm=5.0, seed=1)
+    ref = gj.solve(model, trial, method="kkt")
+    sol = gj.solve(model, trial, method="sqp")
+    assert bool(np.all(ref.converged)), ref.report()
+    assert bool(np.all(sol.converged)), sol.report()
+    assert float(np.max(sol.constraint_residual)) <= 1e-10
+    # 1e-8: positions in metres (10 nm) and unit vectors; the SQP stops on steps <= 1e-8
+    np.testing.assert_allclose(np.asarray(sol.q), np.asarray(ref.q), atol=1e-8)
+    lam, lam_ref = np.asarray(sol.multipliers), np.asarray(ref.multipliers)
+    assert np.max(np.abs(lam - lam_ref)) <= 1e-6 * max(1.0, np.max(np.abs(lam_ref)))
+    assert int(np.max(sol.steps)) <= 12
+
+
+def _frame(joints="PPS", frame=37, seed=0):
+    model, trial, _ = gj.synthetic.walking_trial(joints=joints, n_frames=60, noise_mm=2.0, sta_mm=10.0, seed=seed)
+    m = jnp.asarray(trial.select(model.marker_labels))[frame : frame + 1]
+    w = jnp.broadcast_to(model.marker_weights, (1, model.n_markers))
+    w = w.at[0, 3].set(0.0)  # one marker missing: the moments must leave it out
+    q, _ = initial_guess(model, m, w)
+    return model, q, m, w
+
+
+def test_marker_moments_give_the_gradient_and_gauss_newton_hessian():
+    """Against autodiff of the objective through the rigid motion of every segment."""
+    model, q, m, w = _frame()
+    mom = sqp.marker_moments(model, m, w)
+    g, inertia, W, c = sqp.marker_gradient_hessian(q, mom)
+
+    def objective(xi):
+        qq = sqp._move(q[0], xi, c[0])
+        r = m[0] - _frame_markers(model, qq)
+        return 0.5 * jnp.sum(w[0, :, None] * r**2)
+
+    xi0 = jnp.zeros((model.n_segments, 6))
+    np.testing.assert_allclose(np.asarray(g[0]), np.asarray(jax.grad(objective)(xi0)), rtol=1e-10, atol=1e-13)
+    # Gauss-Newton Hessian J^T W J of the marker positions
+    Jm = jax.jacfwd(lambda xi: _frame_markers(model, sqp._move(q[0], xi, c[0])))(xi0)  # [M, 3, S, 6]
+    H = jnp.einsum("m,mias,mibt->asbt", w[0], Jm, Jm)
+    for s in range(model.n_segments):
+        np.testing.assert_allclose(np.asarray(H[s, :3, s, :3]), np.asarray(inertia[0, s]), rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(np.asarray(H[s, 3:, s, 3:]), float(W[0, s]) * np.eye(3), atol=1e-12)
+        # rotation about the centroid decouples rotation from translation
+        np.testing.assert_allclose(np.asarray(H[s, :3, s, 3:]), 0.0, atol=1e-12)
+        for t in range(model.n_segments):
+            if t != s:
+                np.testing.assert_allclose(np.asarray(H[s, :, t, :]), 0.0, atol=0.0)
+
+
+@pytest.mark.parametrize("joints", ["PPS", "UHS"])
+def test_joint_jacobian_matches_central_differences(joints):
+    model, q, m, w = _frame(joints)
+    c = q[..., 3:6] + 0.01  # any rotation centre
+    phi, J = sqp.joint_jacobian(model, q, c)
+    joint = lambda qq: jnp.concatenate([j(qq) for j in model.joints])  # noqa: E731
+    np.testing.assert_allclose(np.asarray(phi[0]), np.asarray(joint(q[0])), atol=1e-15)
+    h = 1e-6
+    S = model.n_segments
+    for s in range(S):
+        for k in range(6):
+            e = jnp.zeros((S, 6)).at[s, k].set(h)
+            fd = (joint(sqp._move(q[0], e, c[0])) - joint(sqp._move(q[0], -e, c[0]))) / (2 * h)
+            np.testing.assert_allclose(np.asarray(J[0, :, s, k]), np.asarray(fd), atol=1e-8)
+
+
+def test_moves_keep_segments_rigid_and_projection_restores_them():
+    model, trial, truth = gj.synthetic.walking_trial(joints="SSS", n_frames=10)
+    q = jnp.asarray(truth.q)
+    rng = np.random.default_rng(0)
+    xi = jnp.asarray(rng.normal(scale=0.5, size=(10, 4, 6)))
+    moved = sqp._move(q, xi, q[..., 3:6] + 0.1)
+    assert float(jnp.max(jnp.abs(gj.constraints(model, moved)[:, :24]))) <= 1e-14
+    np.testing.assert_allclose(np.asarray(sqp.project_to_rigid(model, q)), truth.q, atol=1e-14)
+    noisy = q + 1e-3 * jnp.asarray(rng.normal(size=q.shape))
+    assert float(jnp.max(jnp.abs(gj.constraints(model, noisy)[:, :24]))) > 1e-4
+    fixed = sqp.project_to_rigid(model, noisy)
+    assert float(jnp.max(jnp.abs(gj.constraints(model, fixed)[:, :24]))) <= 1e-14
+    # u and the u-v plane are kept: a 1 mm perturbation moves no coordinate by more than a few cm
+    assert float(jnp.max(jnp.abs(fixed - q))) <= 5e-2
+    np.testing.assert_allclose(np.asarray(sqp.project_to_rigid(model, fixed)), np.asarray(fixed), atol=1e-14)
+
+
+def test_auto_falls_back_only_for_the_frames_that_need_it():
+    model, trial, _ = gj.synthetic.walking_trial(joints="UHS", n_frames=20, noise_mm=2.0, sta_mm=10.0, seed=3)
+    ref = gj.solve(model, trial, method="kkt")
+    crippled = gj.SolverSettings(sqp_max_steps=2)
+    fast = gj.solve(model, trial, gj.SolverSettings(method="sqp", sqp_max_steps=2))
+    assert np.all(np.asarray(fast.result) == NOT_CONVERGED)
+    sol = gj.solve(model, trial, crippled)  # auto: every frame goes to the KKT fallback
+    assert bool(np.all(sol.converged)) and bool(np.all(sol.used_fallback)), sol.report()
+    np.testing.assert_allclose(np.asarray(sol.q), np.asarray(ref.q), atol=1e-10)
+    plain = gj.solve(model, trial)
+    assert bool(np.all(plain.converged)) and not bool(np.any(plain.used_fallback))
+    assert np.all(np.asarray(plain.result) == SUCCESS)
+
+
+def test_auto_inside_jit_equals_the_eager_call():
+    model, trial, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=30, noise_mm=1.0, sta_mm=5.0)
+    markers = jnp.asarray(trial.select(model.marker_labels))
+    eager = gj.solve(model, markers)
+    jitted = jax.jit(lambda mk: gj.solve(model, mk).q)(markers)
+    np.testing.assert_allclose(np.asarray(jitted), np.asarray(eager.q), atol=1e-12)
+
+
+def test_gradient_through_the_fast_path_matches_finite_differences():
+    """Implicit differentiation at the SQP solution uses its multipliers: a wrong rigid
+    multiplier would give a wrong gradient."""
+    model, trial, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=4, noise_mm=1.0, sta_mm=5.0, seed=5)
+    markers = jnp.asarray(trial.select(model.marker_labels))
+    probe = jnp.asarray(np.random.default_rng(1).normal(size=(4, 4, 12)))
+
+    tight = gj.SolverSettings(method="sqp", sqp_step_tol=1e-12)  # finite differences need q to ~1e-13
+
+    def loss(mk):
+        sol = gj.solve(model, mk, tight)
+        return jnp.sum(probe * sol.q)
+
+    g = jax.grad(loss)(markers)
+    direction = jnp.asarray(np.random.default_rng(2).normal(size=markers.shape))
+    h = 1e-6  # truncation error ~h^2 (1e-8 relative here); q is solved to ~1e-13
+    fd = (loss(markers + h * direction) - loss(markers - h * direction)) / (2 * h)
+    assert abs(float(jnp.sum(g * direction)) - float(fd)) <= 1e-6 * max(1.0, abs(float(fd)))
+    # and the same gradient as implicit differentiation at the optimistix KKT solution
+    g_kkt = jax.grad(lambda mk: jnp.sum(probe * gj.solve(model, mk, method="kkt").q))(markers)
+    np.testing.assert_allclose(np.asarray(g), np.asarray(g_kkt), rtol=1e-8, atol=1e-10)
