@@ -44,10 +44,17 @@ from .model import (  # noqa: E402
 )
 from .solver import RESULT_NAMES, Solution, SolverSettings, solve, timed_solve  # noqa: E402
 from .trial import Trial  # noqa: E402
+from .batch import solve_many  # noqa: E402
+from .cache import enable_compilation_cache  # noqa: E402
+
+if os.environ.get("GOJAX_CACHE_DIR") and not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+    enable_compilation_cache()
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "enable_compilation_cache",
+    "solve_many",
     "JOINT_MODELS",
     "MechanismPath",
     "MechanismPreset",

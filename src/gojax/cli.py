@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import json
 import sys
 import time
@@ -303,6 +304,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def console_main() -> int:
+    """The ``gojax`` command: :func:`main` with JAX's persistent compilation cache on
+    (each command is a fresh process; it reuses the solvers earlier runs compiled) in
+    :func:`gojax.cache.default_cache_dir`, unless ``GOJAX_CACHE_DIR`` is set empty."""
+    if os.environ.get("GOJAX_CACHE_DIR", None) != "":
+        from .cache import enable_compilation_cache
+
+        try:
+            enable_compilation_cache()
+        except OSError as e:  # an unwritable home: run without the cache
+            print(f"gojax: compilation cache off ({e})", file=sys.stderr)
+    return main()
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -315,4 +330,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(console_main())

@@ -1,0 +1,59 @@
+"""Many trials in one call, and the sharded path against the single-device one."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import gojax as gj
+
+
+def test_solve_many_equals_one_call_per_trial():
+    model, a, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=70, noise_mm=1.0, sta_mm=5.0, seed=1)
+    _, b, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=45, noise_mm=1.0, sta_mm=5.0, seed=2)
+    heavy = model.with_weights(np.asarray(model.marker_weights) * np.linspace(0.5, 2.0, model.n_markers))
+    sols = gj.solve_many([model, heavy, model], [a, b, b])
+    assert [s.n_frames for s in sols] == [70, 45, 45]
+    for sol, mdl, tr in zip(sols, [model, heavy, model], [a, b, b]):
+        ref = gj.solve(mdl, tr)
+        assert bool(np.all(sol.converged)), sol.report()
+        np.testing.assert_allclose(np.asarray(sol.q), np.asarray(ref.q), atol=1e-12)
+        np.testing.assert_allclose(np.asarray(sol.marker_residual), np.asarray(ref.marker_residual), atol=1e-12)
+    # the weights matter: the second trial's two solutions differ
+    assert float(np.max(np.abs(np.asarray(sols[1].q) - np.asarray(sols[2].q)))) > 1e-5
+    with pytest.raises(ValueError, match="2 models for 3 trials"):
+        gj.solve_many([model, model], [a, b, b])
+    with pytest.raises(ValueError, match="fast path"):
+        gj.solve_many(model, [a], gj.SolverSettings(method="kkt"))
+
+
+def test_sharded_path_equals_the_single_device_path():
+    """Two CPU devices (XLA_FLAGS=--xla_force_host_platform_device_count=2, set before JAX
+    starts, hence a subprocess): the frames are split over both and the results equal
+    those of the unsharded solve."""
+    script = textwrap.dedent(
+        """
+        import jax, numpy as np
+        import gojax as gj
+        assert len(jax.devices()) == 2, jax.devices()
+        model, a, _ = gj.synthetic.walking_trial(joints="PPS", n_frames=91, noise_mm=1.0, sta_mm=5.0, seed=3)
+        _, b, _ = gj.synthetic.walking_trial(joints="PPS", n_frames=40, noise_mm=1.0, sta_mm=5.0, seed=4)
+        sols = gj.solve_many(model, [a, b])
+        for sol, tr in zip(sols, [a, b]):
+            assert len(sol.q.sharding.device_set) == 2, sol.q.sharding
+            ref = gj.solve(model, tr)
+            assert len(ref.q.sharding.device_set) == 1
+            assert bool(np.all(sol.converged)), sol.report()
+            d = float(np.max(np.abs(np.asarray(sol.q) - np.asarray(ref.q))))
+            assert d <= 1e-12, d
+            assert np.array_equal(np.asarray(sol.result), np.asarray(ref.result))
+        print("sharded ok")
+        """
+    )
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "sharded ok" in out.stdout
