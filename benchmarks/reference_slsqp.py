@@ -1,4 +1,5 @@
-"""An independent per-frame reference solver: scipy's SLSQP on one frame at a time.
+"""Independent per-frame reference solvers: scipy's SLSQP, and scipy's least_squares
+with a quadratic penalty on the constraints, on one frame at a time.
 
 For one frame, minimise
 
@@ -10,9 +11,16 @@ the counterpart of the seed paper's per-frame ``fmincon`` (SQP) solution, and sh
 nothing with gojax's solver except the model itself (``gj.model_markers`` and
 ``gj.constraints``): no optimistix, no KKT-Newton, no batching.
 
+The second reference, :class:`PenaltyReference` / :func:`solve_frame_penalty`, is the
+classic unconstrained alternative: :func:`scipy.optimize.least_squares` on the stacked
+residual vector ``[sqrt(w_j) (m_j - N(n_j) Q_seg(j)); sqrt(mu) Phi(q)]``, i.e. it minimises
+``f(q) + mu/2 |Phi(q)|^2``, for an increasing sequence of penalties ``mu`` (each stage
+warm-started from the previous one). A finite penalty cannot satisfy ``Phi = 0`` exactly:
+the constraint residual it reaches is reported, never assumed.
+
 Missing markers (NaN) get weight 0. The jitted functions are built and compiled once
-per model (:class:`SlsqpReference`); :func:`solve_frame_slsqp` keeps a small cache of
-them keyed by the model object.
+per model (:class:`SlsqpReference`, :class:`PenaltyReference`); :func:`solve_frame_slsqp`
+and :func:`solve_frame_penalty` keep a small cache of them keyed by the model object.
 
 Dependencies: numpy, scipy, jax and gojax only, so that tests can import it with
 ``sys.path.insert(0, <benchmarks dir>)``.
@@ -29,7 +37,7 @@ import scipy.optimize
 
 import gojax as gj
 
-__all__ = ["SlsqpReference", "solve_frame_slsqp", "frame_weights"]
+__all__ = ["SlsqpReference", "solve_frame_slsqp", "PenaltyReference", "solve_frame_penalty", "DEFAULT_PENALTIES", "frame_weights"]
 
 
 def frame_weights(model: gj.Model, markers_frame) -> tuple[np.ndarray, np.ndarray]:
@@ -166,3 +174,171 @@ def solve_frame_slsqp(model: gj.Model, markers_frame, q0, ftol: float = 1e-15, m
     per model object and cached.
     """
     return _reference_for(model).solve(markers_frame, q0, ftol=ftol, maxiter=maxiter)
+
+
+# --------------------------------------------------------------------------- quadratic penalty + least_squares
+
+#: The default increasing penalty sequence of :class:`PenaltyReference` (``mu``; the
+#: objective is in m^2, the constraints in mixed units m, m^2 and unitless).
+DEFAULT_PENALTIES = (1e4, 1e7, 1e10, 1e13, 1e16)
+
+
+class PenaltyReference:
+    """Per-frame quadratic-penalty reference for one model: scipy's ``least_squares`` on
+    ``r(q) = [sqrt(w) (m - N Q); sqrt(mu) Phi(q)]`` (``1/2 |r|^2 = f(q) + mu/2 |Phi(q)|^2``),
+    with the Jacobian from JAX (``jacfwd``), jitted once here.
+
+    Example::
+
+        ref = PenaltyReference(model)
+        q, f, info = ref.solve(markers[k], q0[k], penalties=(1e4, 1e7, 1e10, 1e13, 1e16))
+    """
+
+    def __init__(self, model: gj.Model):
+        self.model = model
+        self.n_segments = model.n_segments
+        self.n_q = 12 * model.n_segments
+        self.n_constraints = model.n_constraints
+        S = model.n_segments
+
+        def residuals(x, m, sw, smu):
+            q = x.reshape(S, 12)
+            r = sw[:, None] * (m - gj.model_markers(model, q))
+            return jnp.concatenate([r.reshape(-1), smu * gj.constraints(model, q)])
+
+        def objective(x, m, w):
+            r = m - gj.model_markers(model, x.reshape(S, 12))
+            return 0.5 * jnp.sum(w[:, None] * r**2)
+
+        self._r = jax.jit(residuals)
+        self._J = jax.jit(jax.jacfwd(residuals))
+        self._f = jax.jit(objective)
+        self._phi = jax.jit(lambda x: gj.constraints(model, x.reshape(S, 12)))
+        self.compile_seconds = self._warm_up()
+
+    def _warm_up(self) -> float:
+        t0 = time.perf_counter()
+        x = np.zeros(self.n_q)
+        m = np.zeros((self.model.n_markers, 3))
+        w = np.ones(self.model.n_markers)
+        jax.block_until_ready(self._r(x, m, w, 1.0))
+        jax.block_until_ready(self._J(x, m, w, 1.0))
+        jax.block_until_ready(self._f(x, m, w))
+        jax.block_until_ready(self._phi(x))
+        return time.perf_counter() - t0
+
+    def objective(self, q, markers_frame) -> float:
+        """The unpenalised ``f(q)`` of one frame (``q`` [S, 12], markers [M, 3], NaN = missing)."""
+        m, w = frame_weights(self.model, markers_frame)
+        return float(self._f(np.asarray(q, dtype=float).reshape(-1), m, w))
+
+    def solve(self, markers_frame, q0, penalties=DEFAULT_PENALTIES, method: str = "lm", tol: float = 1e-15,
+              max_nfev: int | None = 1000):
+        """Solve one frame from ``q0`` [S, 12] with an increasing penalty sequence.
+
+        Args:
+            penalties: a penalty ``mu`` or an increasing sequence of them; each stage
+                starts from the previous stage's solution.
+            method: ``least_squares``'s method: "lm" (MINPACK's Levenberg-Marquardt, the
+                fastest here), "trf" or "dogbox".
+            tol: ``ftol``, ``xtol`` and ``gtol`` of every stage (below machine epsilon,
+                scipy disables that test and the stage runs until the others stop it).
+            max_nfev: residual evaluations per stage (None: scipy's default).
+
+        Returns:
+            ``(q [S, 12], objective, info)``: ``objective`` is the *unpenalised* ``f(q)``;
+            ``info`` has ``success`` (every stage ended with status > 0), ``status`` and
+            ``message`` (last stage), ``nfev`` and ``njev`` (summed over stages), ``nit``
+            (the same as ``njev``: one Jacobian per iteration), ``constraint_residual``
+            (max |Phi| at the end), ``penalties``, ``stages`` (per stage: penalty,
+            constraint residual, objective, nfev, njev, status) and ``seconds`` (wall time
+            of all ``least_squares`` calls, JAX evaluations included).
+        """
+        m, w = frame_weights(self.model, markers_frame)
+        sw = np.sqrt(w)
+        x = np.asarray(q0, dtype=float).reshape(-1)
+        if x.shape != (self.n_q,):
+            raise ValueError(f"q0 must have shape ({self.n_segments}, 12), got {np.shape(q0)}")
+        mus = [float(p) for p in np.atleast_1d(np.asarray(penalties, dtype=float))]
+        if not mus or any(p <= 0 for p in mus):
+            raise ValueError(f"penalties must be positive, got {penalties!r}")
+        stages, nfev, njev, ok = [], 0, 0, True
+        tol_kw = {"ftol": tol, "xtol": tol, "gtol": tol}
+        seconds = 0.0
+        res = None
+        for mu in mus:
+            smu = float(np.sqrt(mu))  # a Python float, as in _warm_up: no retrace
+            fun = lambda x_, smu=smu: np.asarray(self._r(x_, m, sw, smu), dtype=float)  # noqa: E731
+            jac = lambda x_, smu=smu: np.asarray(self._J(x_, m, sw, smu), dtype=float)  # noqa: E731
+            t0 = time.perf_counter()
+            with _quiet_tolerance_warnings():
+                res = scipy.optimize.least_squares(fun, x, jac=jac, method=method, max_nfev=max_nfev, **tol_kw)
+            seconds += time.perf_counter() - t0
+            x = np.asarray(res.x, dtype=float)
+            phi = np.asarray(self._phi(x), dtype=float)
+            nfev += int(res.nfev)
+            njev += int(res.njev or 0)
+            ok &= bool(res.status > 0)
+            stages.append({"penalty": mu, "constraint_residual": float(np.max(np.abs(phi))),
+                           "objective": float(self._f(x, m, w)), "nfev": int(res.nfev),
+                           "njev": int(res.njev or 0), "status": int(res.status)})
+        info = {
+            "success": ok,
+            "status": int(res.status),
+            "message": str(res.message),
+            "nit": njev,
+            "nfev": nfev,
+            "njev": njev,
+            "constraint_residual": stages[-1]["constraint_residual"],
+            "penalties": mus,
+            "stages": stages,
+            "seconds": seconds,
+        }
+        return x.reshape(self.n_segments, 12), float(self._f(x, m, w)), info
+
+
+class _quiet_tolerance_warnings:
+    """scipy warns when a tolerance is below machine epsilon ("effectively disables ...")."""
+
+    def __enter__(self):
+        import warnings
+
+        self._ctx = warnings.catch_warnings()
+        self._ctx.__enter__()
+        warnings.filterwarnings("ignore", message=".*machine epsilon.*")
+        return self
+
+    def __exit__(self, *exc):
+        return self._ctx.__exit__(*exc)
+
+
+_PENALTY_CACHE: dict[int, tuple[gj.Model, PenaltyReference]] = {}
+
+
+def _penalty_reference_for(model: gj.Model) -> PenaltyReference:
+    hit = _PENALTY_CACHE.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    if len(_PENALTY_CACHE) >= _CACHE_SIZE:
+        _PENALTY_CACHE.pop(next(iter(_PENALTY_CACHE)))
+    ref = PenaltyReference(model)
+    _PENALTY_CACHE[id(model)] = (model, ref)
+    return ref
+
+
+def solve_frame_penalty(model: gj.Model, markers_frame, q0, penalty=DEFAULT_PENALTIES, method: str = "lm",
+                        tol: float = 1e-15, max_nfev: int | None = 1000):
+    """Solve one frame with scipy's ``least_squares`` and a quadratic constraint penalty:
+    ``(q [S, 12], objective, info)``.
+
+    ``penalty`` is one ``mu`` or an increasing sequence (default :data:`DEFAULT_PENALTIES`),
+    each stage warm-started from the last; ``objective`` is the unpenalised ``f(q)`` and
+    ``info["constraint_residual"]`` the max |Phi| it reached (a finite penalty leaves it
+    at roughly ``|lambda| / mu``). On the synthetic PPS trial, max |Phi| was about 6e-13 after
+    ``mu = 1e12`` (objective 3e-9 below the constrained optimum, relatively: the mechanism
+    constraints have large multipliers), 6e-15 after ``1e14`` and 2e-16 (round-off) after
+    ``1e16``, the default sequence's last stage; Levenberg-Marquardt coped with the
+    conditioning, but its ``q`` then agrees with the constrained optimum only to ~1e-9. See :meth:`PenaltyReference.solve` for ``info``.
+    """
+    return _penalty_reference_for(model).solve(markers_frame, q0, penalties=penalty, method=method, tol=tol,
+                                               max_nfev=max_nfev)
