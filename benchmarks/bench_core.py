@@ -38,7 +38,7 @@ import gojax as gj  # noqa: E402
 from gojax.initial import initial_guess  # noqa: E402
 from reference_slsqp import SlsqpReference  # noqa: E402
 
-METHODS = ("kkt", "al", "auto")
+METHODS = ("sqp", "kkt", "al", "auto")
 BATCHINGS = ("vmap", "map", "scan")
 REFERENCE = ("kkt", "map")
 CONSTRAINT_TOL = 1e-10

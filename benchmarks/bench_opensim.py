@@ -31,6 +31,7 @@ Markdown table. See the "bench_opensim.py" section of ``benchmarks/README.md``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import contextlib
 import datetime as _dt
 import faulthandler
@@ -404,6 +405,10 @@ def opensim_half(osim, data: Path, repeats: int, busy_retries: int, log_level: s
 # --------------------------------------------------------------------------- gojax
 
 
+#: copies of the walk solved in one call for the throughput row (73 frames x 14 = 1022)
+COPIES = 14
+
+
 def gojax_half(data: Path, models, method, repeats: int, busy_retries: int, unpadded: bool, time_range,
                progress=print) -> dict:
     """Calibrate on the static, solve the walk's frames in ``time_range`` with ``solve_staged``."""
@@ -420,12 +425,19 @@ def gojax_half(data: Path, models, method, repeats: int, busy_retries: int, unpa
     out = {"frame_times": trial.time[sel], "first_frame": int(sel[0]), "last_frame": int(sel[-1]),
            "axes": axes.reason, "settings": {"method": settings.method, "batching": settings.batching}, "rows": []}
     variants = [("solve_staged", True)] + ([("solve_staged, unpadded", False)] if unpadded else [])
+    # throughput: the walk repeated COPIES times in one call (a lab solving many trials at once),
+    # per frame of all copies; the copies are the same frames, so the marker RMS is the trial's
+    variants.append((f"solve_staged, {COPIES} copies in one call", False))
     for jm in models:
         a = time.perf_counter()
         c = gj.calibrate_static(static, jm, labels=trial.labels)
         calibrate_s = time.perf_counter() - a
-        tr = c.prepare(trial).frames(int(sel[0]), int(sel[-1]) + 1)
+        tr0 = c.prepare(trial).frames(int(sel[0]), int(sel[-1]) + 1)
         for name, share in variants:
+            tr = tr0
+            if "copies" in name:
+                tr = dataclasses.replace(tr0, markers=np.concatenate([tr0.markers] * COPIES),
+                                         time=np.arange(COPIES * tr0.n_frames) / tr0.rate)
             progress(f"gojax {jm} {name}: solving {tr.n_frames} frames (1 + {repeats} calls) ...")
             jax.clear_caches()  # cold compile for every row (SSS and the first stage of PPS share a solver)
 
@@ -598,7 +610,7 @@ def markdown(res: dict) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", default="SSS,PPS", help="gojax joint models (ankle, knee, hip), comma-separated (default SSS,PPS)")
-    p.add_argument("--method", default=None, choices=("auto", "kkt", "al"), help="gojax solver method (default: SolverSettings's)")
+    p.add_argument("--method", default=None, choices=("auto", "sqp", "kkt", "al"), help="gojax solver method (default: SolverSettings's)")
     p.add_argument("--repeats", type=int, default=3, help="timed calls after the first (default 3)")
     p.add_argument("--busy-retries", type=int, default=3,
                    help="extra timed calls (5 s apart) while every call was disturbed by other processes (default 3)")

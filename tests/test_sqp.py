@@ -13,7 +13,10 @@ from gojax.initial import initial_guess
 from gojax.model import _frame_markers
 from gojax.solver import NOT_CONVERGED, SUCCESS
 
-ALL_MODELS = ["SSS", "USS", "PSS", "SHS", "SPS", "UHS", "PPS"]
+# SSS, USS and SHS go through the fast path in test_solver.py too (exact recovery, agreement
+# of every method); here they are slow extras, so that the default suite stays under 15 min.
+_COVERED = {"SSS", "USS", "SHS"}
+ALL_MODELS = [pytest.param(j, marks=pytest.mark.slow) if j in _COVERED else j for j in gj.JOINT_MODELS]
 
 
 @pytest.mark.parametrize("joints", ALL_MODELS)
