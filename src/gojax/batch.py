@@ -25,7 +25,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .model import Model
-from .solver import SUCCESS, TOO_FEW_MARKERS, Solution, SolverSettings, _merge_fallback, _settings_dict, _solve_arrays
+from .solver import Solution, SolverSettings, _fallback_where_needed, _solve_arrays, _with
 from .trial import as_marker_array
 
 __all__ = ["solve_many", "frame_sharding"]
@@ -83,7 +83,7 @@ def solve_many(
     markers = [np.asarray(as_marker_array(t, m)) for t, m in zip(trials, model_list)]
     sharding = frame_sharding(devices)
     n_dev = sharding.mesh.size
-    fast = SolverSettings(**{**_settings_dict(settings), "method": "sqp"})
+    fast = _with(settings, method="sqp")
 
     if not per_trial:
         # one model: every frame of every trial along one axis
@@ -123,13 +123,7 @@ def _solve_stacked(model_stack: Model, settings: SolverSettings, markers):
 
 
 def _with_fallback(model, settings, markers, sol: Solution) -> Solution:
-    if settings.method != "auto":
-        return sol
-    res = np.asarray(sol.result)
-    need = np.flatnonzero((res != SUCCESS) & (res != TOO_FEW_MARKERS))
-    if need.size == 0:
-        return sol
-    return _merge_fallback(model, settings, markers, None, sol, need)
+    return _fallback_where_needed(model, settings, markers, None, sol) if settings.method == "auto" else sol
 
 
 def _slice(sol: Solution, a: int, b: int) -> Solution:

@@ -31,13 +31,6 @@ MIN_MARKERS = 3
 JACOBI_SWEEPS = 8
 
 
-def _cross(a, b):
-    return jnp.stack(
-        [a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2], a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]],
-        axis=-1,
-    )
-
-
 def _jacobi_eigh3(A):
     """Eigenvalues ``[..., 3]`` and eigenvectors (the columns ``[..., 3, 3]``) of symmetric
     3x3 matrices by cyclic Jacobi rotations (Numerical Recipes' update formulas)."""
@@ -102,7 +95,7 @@ def kabsch_rotation(H: Float[Array, "*b 3 3"]):
     v1 = unit(v1)
     v2 = unit(v2 - jnp.sum(v2 * v1, -1, keepdims=True) * v1)
     outer = lambda a, b: a[..., :, None] * b[..., None, :]  # noqa: E731
-    R = outer(v1, u1) + outer(v2, u2) + outer(_cross(v1, v2), _cross(u1, u2))
+    R = outer(v1, u1) + outer(v2, u2) + outer(natural.cross(v1, v2), natural.cross(u1, u2))
     sv = jnp.sqrt(jnp.maximum(jnp.concatenate([l1, l2], axis=-1), 0.0))
     return R, jnp.sort(sv, axis=-1)[..., ::-1]
 

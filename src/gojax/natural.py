@@ -27,6 +27,7 @@ __all__ = [
     "interpolation_matrix",
     "direction_matrix",
     "geometry",
+    "cross",
     "rigid_body_constraints",
     "point_coordinates",
     "direction_coordinates",
@@ -121,6 +122,13 @@ def rigid_body_constraints(
         ],
         axis=-1,
     )
+
+
+def cross(a: Float[Array, "*batch 3"], b: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3"]:
+    """``a x b`` written element-wise (fuses with its neighbours across batch axes)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _basis_matrix(q):

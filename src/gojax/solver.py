@@ -313,18 +313,24 @@ def _implicit_bwd(res, q_bar):
 _implicit_q.defvjp(_implicit_fwd, _implicit_bwd)
 
 
+def _take_where(need, first, second):
+    """Per frame, the second solver's ``(q, lam, code, steps)`` where ``need``, else the
+    first's; steps add up."""
+    (q, lam, code, steps), (q2, lam2, code2, steps2) = first, second
+    return (
+        jnp.where(need[:, None, None], q2, q),
+        jnp.where(need[:, None], lam2, lam),
+        jnp.where(need, code2, code),
+        jnp.where(need, steps + steps2, steps),
+    )
+
+
 def _kkt_then_al(model, settings, q0, lam0, m, weights, frame_ok):
     q, lam, code, steps = _batched(_kkt_frame, model, settings, q0, lam0, m, weights)
     need = (code != SUCCESS) & frame_ok
 
     def run_al(_):
-        q2, lam2, code2, steps2 = _batched(_al_frame, model, settings, q0, lam0, m, weights)
-        return (
-            jnp.where(need[:, None, None], q2, q),
-            jnp.where(need[:, None], lam2, lam),
-            jnp.where(need, code2, code),
-            jnp.where(need, steps + steps2, steps),
-        )
+        return _take_where(need, (q, lam, code, steps), _batched(_al_frame, model, settings, q0, lam0, m, weights))
 
     return jax.lax.cond(jnp.any(need), run_al, lambda _: (q, lam, code, steps), None) + (need,)
 
@@ -370,13 +376,7 @@ def _solve_arrays(model: Model, settings: SolverSettings, markers, q_init):
         need = (code != SUCCESS) & frame_ok
 
         def run_fallback(_):
-            q2, lam2, code2, steps2, _ = _kkt_then_al(model, settings, q0, lam0, m, weights, frame_ok)
-            return (
-                jnp.where(need[:, None, None], q2, q),
-                jnp.where(need[:, None], lam2, lam),
-                jnp.where(need, code2, code),
-                jnp.where(need, steps + steps2, steps),
-            )
+            return _take_where(need, (q, lam, code, steps), _kkt_then_al(model, settings, q0, lam0, m, weights, frame_ok)[:4])
 
         q, lam, code, steps = jax.lax.cond(jnp.any(need), run_fallback, lambda _: (q, lam, code, steps), None)
         fallback = need
@@ -430,9 +430,7 @@ def solve(
     """
     settings = settings or SolverSettings()
     if method is not None or batching is not None:
-        settings = SolverSettings(
-            **{**_settings_dict(settings), **({"method": method} if method else {}), **({"batching": batching} if batching else {})}
-        )
+        settings = _with(settings, **({"method": method} if method else {}), **({"batching": batching} if batching else {}))
     markers = as_marker_array(trial, model)
     if q_init is not None:
         q_init = jnp.asarray(q_init, dtype=float)
@@ -444,7 +442,14 @@ def solve(
     # "auto" with concrete arrays: the fast path for every frame, then the KKT/AL
     # fallback compiled and run only for the frames that need it.
     fast = _solve_arrays(model, _with(settings, method="sqp"), markers, q_init)
-    need = np.flatnonzero(np.asarray((fast.result != SUCCESS) & (fast.result != TOO_FEW_MARKERS)))
+    return _fallback_where_needed(model, settings, markers, q_init, fast)
+
+
+def _fallback_where_needed(model, settings, markers, q_init, fast: Solution) -> Solution:
+    """Re-solve with KKT/AL the frames the fast path did not converge on (not those with
+    too few markers), and merge them into ``fast``."""
+    res = np.asarray(fast.result)
+    need = np.flatnonzero((res != SUCCESS) & (res != TOO_FEW_MARKERS))
     if need.size == 0:
         return fast
     return _merge_fallback(model, settings, markers, q_init, fast, need)

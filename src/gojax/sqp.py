@@ -51,7 +51,7 @@ from . import frames, natural
 from .model import Model, _frame_constraints, _frame_markers
 from .moments import MarkerMoments, marker_moments
 
-__all__ = ["solve_sqp", "marker_moments", "project_to_rigid", "full_multipliers"]
+__all__ = ["solve_sqp", "project_to_rigid", "full_multipliers", "joint_jacobian", "marker_gradient_hessian"]
 
 #: Largest number of joint equations for which the Schur system is factored by the
 #: unrolled (frame-vectorised) Cholesky; above it LAPACK's batched solve is used.
@@ -59,12 +59,6 @@ UNROLLED_CHOLESKY_MAX = 24
 
 
 # --------------------------------------------------------------------------- small vector algebra
-
-
-def _cross(a, b):
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _rotate(omega, x):
@@ -75,8 +69,8 @@ def _rotate(omega, x):
     th = jnp.sqrt(safe)
     a = jnp.where(small, 1.0 - th2 / 6.0, jnp.sin(th) / th)
     b = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / safe)
-    ox = _cross(omega, x)
-    return x + a * ox + b * _cross(omega, ox)
+    ox = natural.cross(omega, x)
+    return x + a * ox + b * natural.cross(omega, ox)
 
 
 def _basis(q):
@@ -189,7 +183,7 @@ def _gradient_to_motion(G, qs, cs):
     ``d/d delta = G_rP + G_rD``."""
     u, rP, rD, w = natural.split(qs)
     gu, gP, gD, gw = G[..., 0:3], G[..., 3:6], G[..., 6:9], G[..., 9:12]
-    omega = _cross(u, gu) + _cross(rP - cs, gP) + _cross(rD - cs, gD) + _cross(w, gw)
+    omega = natural.cross(u, gu) + natural.cross(rP - cs, gP) + natural.cross(rD - cs, gD) + natural.cross(w, gw)
     return jnp.concatenate([omega, gP + gD], axis=-1)
 
 
@@ -249,7 +243,7 @@ def marker_gradient_hessian(q: Float[Array, "F S 12"], mom: MarkerMoments):
     u, v, w = _basis(q)
     basis = jnp.stack([u, v, w], axis=-2)  # [F, S, j, 3]: rows u, v, w
     g_d = W[..., None] * (c - mom.measured_mean)
-    g_w = -jnp.sum(_cross(basis, mom.cross_moment), axis=-2)
+    g_w = -jnp.sum(natural.cross(basis, mom.cross_moment), axis=-2)
     T = jnp.einsum("fsji,fsjk,fskl->fsil", basis, mom.coords_moment, basis)  # sum w d d^T
     inertia = jnp.trace(T, axis1=-2, axis2=-1)[..., None, None] * jnp.eye(3, dtype=q.dtype) - T
     return jnp.concatenate([g_w, g_d], -1), inertia, W, c
@@ -321,7 +315,7 @@ def project_to_rigid(model: Model, q: Float[Array, "F S 12"]) -> Float[Array, "F
     X = u / jnp.linalg.norm(u, axis=-1, keepdims=True)
     y = v - jnp.sum(v * X, -1, keepdims=True) * X
     Y = y / jnp.linalg.norm(y, axis=-1, keepdims=True)
-    Z = _cross(X, Y)
+    Z = natural.cross(X, Y)
     R = jnp.stack([X, Y, Z], axis=-1)  # columns
     rot = lambda x: jnp.einsum("fsij,sj->fsi", R, x)  # noqa: E731
     rP = q[..., 3:6]
