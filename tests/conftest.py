@@ -36,6 +36,17 @@ def random_segment(rng, length=0.4, angles_deg=(70.0, 105.0, 80.0)):
     return np.concatenate([u, rP, rP - v, w])
 
 
+@pytest.fixture(autouse=True)
+def _stay_below_the_memory_map_limit():
+    """A test worker compiles hundreds of solvers; XLA's CPU backend maps memory for each,
+    and past the kernel's limit (vm.max_map_count) the next compilation segfaults. After a
+    test, drop the compiled programs when the worker holds more than half of that limit."""
+    yield
+    from gojax.cache import release_compiled_if_needed
+
+    release_compiled_if_needed(0.5)
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import jax
 
-__all__ = ["enable_compilation_cache", "default_cache_dir"]
+__all__ = ["enable_compilation_cache", "default_cache_dir", "memory_maps", "release_compiled_if_needed"]
 
 
 def default_cache_dir() -> Path:
@@ -43,3 +43,37 @@ def enable_compilation_cache(path: str | os.PathLike | None = None, *, max_size_
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
     jax.config.update("jax_compilation_cache_max_size", int(max_size_bytes))
     return folder
+
+
+def memory_maps() -> tuple[int, int] | None:
+    """``(memory mappings of this process, the kernel's limit vm.max_map_count)``, or None
+    where ``/proc`` does not tell (not Linux)."""
+    try:
+        with open("/proc/self/maps", "rb") as f:
+            n = sum(1 for _ in f)
+        with open("/proc/sys/vm/max_map_count") as f:
+            return n, int(f.read().strip())
+    except (OSError, ValueError):
+        return None
+
+
+def release_compiled_if_needed(fraction: float = 0.5) -> bool:
+    """Drop JAX's in-memory compiled programs when this process holds more than ``fraction``
+    of the kernel's limit on memory mappings; returns whether it did.
+
+    XLA's CPU backend maps a few thousand memory regions for every compiled solver (gojax's
+    P models about 3,000). A process that compiles many (a study over many models and trial
+    lengths, a test session) reaches the Linux limit (``vm.max_map_count``, 65,530 by
+    default), and the next compilation then dies with a segmentation fault inside XLA.
+    :func:`jax.clear_caches` unmaps them; later calls compile again (or load from the
+    persistent cache, :func:`enable_compilation_cache`). The study functions call this
+    between models; a long-running program of one's own can call it between trials.
+    """
+    import gc
+
+    maps = memory_maps()
+    if maps is None or maps[0] <= fraction * maps[1]:
+        return False
+    jax.clear_caches()
+    gc.collect()
+    return True

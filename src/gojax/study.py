@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .cache import release_compiled_if_needed
 from .joint_models import JOINT_MODELS
 from .kinematics import joint_kinematics
 from .model import FOOT, PELVIS, Model
@@ -205,6 +206,7 @@ def compare_models(
     cycles = {}
     seconds = {}
     for m in models:
+        release_compiled_if_needed()  # XLA's compiled programs use memory maps: stay below the kernel's limit
         t0 = time.perf_counter()
         for name, tr in zip(names, trials):
             model, tr_m, solve_fn = prepare(m, tr)
