@@ -30,10 +30,22 @@ def test_solve_many_equals_one_call_per_trial():
         gj.solve_many(model, [a], gj.SolverSettings(method="kkt"))
 
 
+def test_frame_bucket_pads_little_and_shares_lengths():
+    from gojax.batch import frame_bucket
+
+    lengths = range(1, 5001)
+    padded = [frame_bucket(n) for n in lengths]
+    assert all(p >= n for p, n in zip(padded, lengths))
+    assert max((p - n) / n for p, n in zip(padded, lengths) if n >= 8) <= 1 / 8
+    assert len(set(padded)) <= 8 * 13 + 8  # a few lengths per doubling, not one per trial
+    assert frame_bucket(73) == 80 and frame_bucket(1000) == 1024 and frame_bucket(1022, 2) == 1024
+    assert all(frame_bucket(n, 3) % 3 == 0 for n in (1, 7, 100, 999))
+
+
 def test_sharded_path_equals_the_single_device_path():
     """Two CPU devices (XLA_FLAGS=--xla_force_host_platform_device_count=2, set before JAX
     starts, hence a subprocess): the frames are split over both and the results equal
-    those of the unsharded solve."""
+    those of the unsharded solve, for one model and for one model per trial."""
     script = textwrap.dedent(
         """
         import jax, numpy as np
@@ -41,10 +53,11 @@ def test_sharded_path_equals_the_single_device_path():
         assert len(jax.devices()) == 2, jax.devices()
         model, a, _ = gj.synthetic.walking_trial(joints="PPS", n_frames=91, noise_mm=1.0, sta_mm=5.0, seed=3)
         _, b, _ = gj.synthetic.walking_trial(joints="PPS", n_frames=40, noise_mm=1.0, sta_mm=5.0, seed=4)
-        sols = gj.solve_many(model, [a, b])
-        for sol, tr in zip(sols, [a, b]):
+        heavy = model.with_weights(np.asarray(model.marker_weights) * np.linspace(0.5, 2.0, model.n_markers))
+        sols = gj.solve_many(model, [a, b]) + gj.solve_many([heavy, model], [a, b])
+        for sol, tr, mdl in zip(sols, [a, b, a, b], [model, model, heavy, model]):
             assert len(sol.q.sharding.device_set) == 2, sol.q.sharding
-            ref = gj.solve(model, tr)
+            ref = gj.solve(mdl, tr)
             assert len(ref.q.sharding.device_set) == 1
             assert bool(np.all(sol.converged)), sol.report()
             d = float(np.max(np.abs(np.asarray(sol.q) - np.asarray(ref.q))))

@@ -2,6 +2,8 @@
 the optimistix KKT-Newton solution, autodiff and finite differences of the objective and the
 constraints, and the fallback to the robust methods."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -84,6 +86,45 @@ def test_joint_jacobian_matches_central_differences(joints):
             e = jnp.zeros((S, 6)).at[s, k].set(h)
             fd = (joint(sqp._move(q[0], e, c[0])) - joint(sqp._move(q[0], -e, c[0]))) / (2 * h)
             np.testing.assert_allclose(np.asarray(J[0, :, s, k]), np.asarray(fd), atol=1e-8)
+
+
+def test_declared_polynomial_degrees_hold():
+    """Every built-in primitive declaring degree 1 or 2 has, by autodiff at random points, a
+    zero Hessian (1) or the same Hessian everywhere (2): the fast path's constant
+    derivatives are then exact. A primitive that did not declare it would be caught here."""
+    rng = np.random.default_rng(1)
+    seen = set()
+    for joints in ("PPS", "UHS", "SSS"):
+        model = gj.synthetic.walking_trial(joints=joints, n_frames=2)[0]
+        for joint in model.joints:
+            for prim in joint.constraints:
+                degree = type(prim).degree
+                assert degree in (1, 2), f"{type(prim).__name__} declares no polynomial degree"
+                seen.add((type(prim).__name__, degree))
+                qa, qb = (jnp.asarray(rng.normal(size=(model.n_segments, 12))) for _ in range(2))
+                ha, hb = jax.hessian(prim)(qa), jax.hessian(prim)(qb)
+                assert float(jnp.max(jnp.abs(ha))) > 0 or degree == 1
+                if degree == 1:
+                    assert float(jnp.max(jnp.abs(ha))) == 0.0
+                np.testing.assert_allclose(np.asarray(ha), np.asarray(hb), atol=1e-12)
+    assert {n for n, _ in seen} >= {"Spherical", "AxisAngle", "SphereOnPlane", "Ligament"}
+
+
+@pytest.mark.parametrize("joints", ["PPS", "UHS"])
+def test_constant_derivative_jacobian_equals_autodiff_at_every_iterate(joints):
+    """The constant-derivative Jacobian (J0 + H0 x) against the generic path that a primitive
+    with no declared degree takes (reverse-mode autodiff at q), on a frame far from assembly."""
+    model, q, _, _ = _frame(joints)
+    q = q + 0.05 * jnp.asarray(np.random.default_rng(2).normal(size=q.shape))
+    c = q[..., 3:6] + 0.01
+    fast = sqp._group_jacobians(model, q, c)
+    generic = sqp._group_jacobians(model, q, c, [dataclasses.replace(g, phi0=None, J0=None, H0=None)
+                                                 for g in sqp._joint_groups(model)])
+    assert len(fast) == len(generic) >= 2
+    for (pa, Ja, sa, ra), (pb, Jb, sb, rb) in zip(fast, generic):
+        assert sa == sb and np.array_equal(ra, rb)
+        np.testing.assert_allclose(np.asarray(pa), np.asarray(pb), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(np.asarray(Ja), np.asarray(Jb), rtol=0, atol=1e-13)
 
 
 def test_moves_keep_segments_rigid_and_projection_restores_them():

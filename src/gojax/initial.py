@@ -121,9 +121,14 @@ def initial_guess(model: Model, markers: Float[Array, "F M 3"], weights: Float[A
     ``weights`` must be zero where a marker is missing; missing positions may hold
     any finite value.
     """
+    check_segments_have_markers(model)
+    m0 = jnp.where(jnp.isfinite(markers), markers, 0.0)
+    return initial_pose(model, marker_moments(model, m0, weights))
+
+
+def check_segments_have_markers(model: Model) -> None:
+    """Raise ValueError naming the segments of ``model`` that have no marker."""
     seg = np.asarray(model.marker_segment, dtype=int)
     empty = [model.segment_names[s] for s in range(model.n_segments) if not np.any(seg == s)]
     if empty:
         raise ValueError(f"segments {empty} have no markers in the model; each segment needs at least 3")
-    m0 = jnp.where(jnp.isfinite(markers), markers, 0.0)
-    return initial_pose(model, marker_moments(model, m0, weights))

@@ -37,9 +37,19 @@ def _vec(x):
 
 
 class JointConstraint(eqx.Module):
-    """Base class: ``constraint(q) -> residuals [n_equations]``, zero when satisfied."""
+    """Base class: ``constraint(q) -> residuals [n_equations]``, zero when satisfied.
+
+    ``degree``: a subclass sets it to 1 or 2 when its residuals are polynomials of that
+    degree in ``q`` (linear in the natural coordinates, or products of two points or
+    directions, as every primitive of this module). Its Jacobian is then constant (1), or
+    its Hessian is (2), and the fast solver evaluates the Jacobian as ``J0`` or ``J0 + H q``
+    from derivatives taken once by autodiff, instead of differentiating at every iterate.
+    Left None (the default), a new primitive of any form is differentiated by reverse-mode
+    autodiff at every step. ``tests/test_sqp.py`` checks the declared degrees.
+    """
 
     n_equations: ClassVar[int]
+    degree: ClassVar[int | None] = None
 
     def __call__(self, q: Float[Array, "S 12"]) -> Float[Array, " k"]:
         raise NotImplementedError
@@ -61,6 +71,7 @@ class Spherical(JointConstraint):
     proximal_point: Float[Array, "3"] = eqx.field(converter=_vec)
     distal_point: Float[Array, "3"] = eqx.field(converter=_vec)
     n_equations: ClassVar[int] = 3
+    degree: ClassVar[int | None] = 1
 
     def __call__(self, q):
         return natural.point(q[self.proximal], self.proximal_point) - natural.point(q[self.distal], self.distal_point)
@@ -85,6 +96,7 @@ class AxisAngle(JointConstraint):
     direction_b: Float[Array, "3"] = eqx.field(converter=_vec)
     value: Float[Array, ""] = eqx.field(converter=_vec)
     n_equations: ClassVar[int] = 1
+    degree: ClassVar[int | None] = 2
 
     def __call__(self, q):
         a = natural.direction(q[self.segment_a], self.direction_a)
@@ -111,6 +123,7 @@ class SphereOnPlane(JointConstraint):
     normal: Float[Array, "3"] = eqx.field(converter=_vec)
     radius: Float[Array, ""] = eqx.field(converter=_vec)
     n_equations: ClassVar[int] = 1
+    degree: ClassVar[int | None] = 2
 
     def __call__(self, q):
         c = natural.point(q[self.sphere_segment], self.centre)
@@ -132,6 +145,7 @@ class Ligament(JointConstraint):
     insertion: Float[Array, "3"] = eqx.field(converter=_vec)
     length: Float[Array, ""] = eqx.field(converter=_vec)
     n_equations: ClassVar[int] = 1
+    degree: ClassVar[int | None] = 2
 
     def __call__(self, q):
         p = natural.point(q[self.origin_segment], self.origin)
@@ -158,6 +172,7 @@ class SphereOnSphere(JointConstraint):
     radius_b: Float[Array, ""] = eqx.field(converter=_vec)
     internal: bool = eqx.field(static=True, default=False)
     n_equations: ClassVar[int] = 1
+    degree: ClassVar[int | None] = 2
 
     def __call__(self, q):
         ca = natural.point(q[self.segment_a], self.centre_a)

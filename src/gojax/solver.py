@@ -39,7 +39,8 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
-from .initial import initial_guess
+from .initial import check_segments_have_markers, initial_pose
+from .moments import marker_moments
 from .model import Model, _frame_constraints, _frame_markers
 from .sqp import solve_sqp
 from .trial import Trial, as_marker_array
@@ -346,7 +347,9 @@ def _solve_arrays(model: Model, settings: SolverSettings, markers, q_init):
     weights = jnp.where(visible, model.marker_weights[None, :], 0.0)
     weights = jnp.where(weights > 0, weights, 0.0)
     m = jnp.where(visible[..., None], markers, 0.0)
-    q0, determined = initial_guess(model, m, weights)
+    check_segments_have_markers(model)
+    moments = marker_moments(model, m, weights)
+    q0, determined = initial_pose(model, moments)
     frame_ok = jnp.all(determined, axis=-1)
     if q_init is not None:
         q0 = jnp.where(jnp.all(jnp.isfinite(q_init), axis=(-1, -2))[:, None, None], q_init, q0)
@@ -357,6 +360,10 @@ def _solve_arrays(model: Model, settings: SolverSettings, markers, q_init):
     m_stand_in = _frame_markers(model, q_stand_in)
     m = jnp.where(frame_ok[:, None, None], m, m_stand_in)
     weights = jnp.where(frame_ok[:, None], weights, model.marker_weights[None, :])
+    moments_stand_in = marker_moments(model, m_stand_in[None], model.marker_weights[None, :])
+    moments = jax.tree_util.tree_map(
+        lambda a, b: jnp.where(frame_ok.reshape((F,) + (1,) * (a.ndim - 1)), a, b), moments, moments_stand_in
+    )  # the moments of the markers solved (stand-ins included), computed once
     lam0 = jnp.zeros((F, model.n_constraints), dtype=q0.dtype)
 
     fallback = jnp.zeros(F, dtype=bool)
@@ -368,7 +375,7 @@ def _solve_arrays(model: Model, settings: SolverSettings, markers, q_init):
         q, lam, code, steps = solve_sqp(
             model, q0, m, weights,
             constraint_tol=settings.constraint_tol, step_tol=settings.sqp_step_tol, max_steps=settings.sqp_max_steps,
-            chunk_frames=settings.sqp_chunk_frames, max_step=settings.sqp_max_step,
+            chunk_frames=settings.sqp_chunk_frames, max_step=settings.sqp_max_step, moments=moments,
         )
     else:  # "kkt+al": KKT, then the augmented Lagrangian where KKT failed
         q, lam, code, steps, fallback = _kkt_then_al(model, settings, q0, lam0, m, weights, frame_ok)

@@ -18,9 +18,13 @@ constraints ``Phi(Q) = 0`` — but solved with its structure in view:
   quadratic programme ``min 1/2 xi^T H xi + g^T xi  s.t.  Phi_J + J xi = 0`` is solved
   by its Schur complement ``(J H^-1 J^T) lambda = Phi_J - J H^-1 g``, a small
   symmetric positive-definite system per frame (factored by an unrolled Cholesky that
-  vectorises across frames). ``J`` comes from reverse-mode autodiff of each joint
-  constraint primitive with respect to the motions of the segments it touches, so a new
-  mechanism needs no derivative written by hand.
+  vectorises across frames). ``J`` comes from autodiff of each group of joint-constraint
+  primitives with respect to the natural coordinates of the segments it touches, then
+  the chain rule to their motions. Every built-in primitive is a polynomial of degree 1
+  or 2 in ``Q`` (:attr:`~gojax.JointConstraint.degree`), so its Jacobian is ``J0 + H0 Q``
+  with ``J0`` and the constant Hessian ``H0`` taken by autodiff once per solve; a new
+  primitive that declares no degree is differentiated (reverse mode) at every iterate.
+  Either way a new mechanism needs no derivative written by hand.
 * **No per-frame while loop.** All frames take the same iteration; the loop stops when
   every frame has converged (or ``max_steps``); a converged frame is frozen.
 
@@ -40,6 +44,8 @@ frames this path does not converge on (redundant constraints, bad starts).
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import equinox as eqx
 import jax
@@ -145,8 +151,9 @@ def _primitive_groups(model: Model):
     """Joint-constraint primitives grouped by class and static fields (segment indices),
     each group's array constants stacked along a new leading axis, so that one vmapped
     call evaluates the group (fewer operations to trace and compile than one call per
-    primitive). Returns ``[(stacked, touched segments, rows)]`` where ``rows`` are the
-    positions of the group's equations in the model's joint-equation order."""
+    primitive). Returns ``[(stacked, static, touched segments, rows, degree)]`` where
+    ``rows`` are the positions of the group's equations in the model's joint-equation order
+    and ``degree`` is the primitives' polynomial degree (:class:`~gojax.JointConstraint`)."""
     groups: dict = {}
     row = 0
     for j in model.joints:
@@ -160,7 +167,8 @@ def _primitive_groups(model: Model):
     out = []
     for g in groups.values():
         stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *g["arrays"])
-        out.append((stacked, g["static"], _touched(g["prim"], model.n_segments), np.stack(g["rows"])))
+        degree = getattr(type(g["prim"]), "degree", None)
+        out.append((stacked, g["static"], _touched(g["prim"], model.n_segments), np.stack(g["rows"]), degree))
     return out, row
 
 
@@ -187,27 +195,72 @@ def _gradient_to_motion(G, qs, cs):
     return jnp.concatenate([omega, gP + gD], axis=-1)
 
 
-def _group_jacobians(model: Model, q: Float[Array, "F S 12"], c: Float[Array, "F S 3"]):
-    """Per group of primitives (:func:`_primitive_groups`): residuals ``[F, k]``, Jacobian
-    ``[F, k, t, 6]`` with respect to the motions of the ``t`` segments the group touches,
-    those segments, and the rows of the group's equations in the model's order."""
-    S = q.shape[1]
+@dataclasses.dataclass(frozen=True)
+class _JointGroup:
+    """One group of joint-constraint primitives (:func:`_primitive_groups`), ready for the
+    solver loop: its residual function of the touched segments' coordinates and, for
+    primitives of degree 1 or 2, the constants ``phi0 = Phi(0)``, ``J0 = dPhi/dx (0)`` ``[k, 12 t]`` and
+    ``H0 = d2Phi/dx2`` ``[k, 12 t, 12 t]`` (degree 2 only; autodiff, once), so that the
+    Jacobian at ``x`` is ``J0 + H0 x`` exactly (``x``: the touched segments' natural coordinates, flattened)."""
+
+    stacked: object  # the primitives' array fields, stacked
+    static: object  # their static fields (segment indices)
+    segments: tuple[int, ...]
+    rows: np.ndarray
+    n_segments: int
+    phi0: Array | None = None
+    J0: Array | None = None
+    H0: Array | None = None
+
+    def residuals(self, x: Float[Array, " n"], q: Float[Array, "S 12"]) -> Float[Array, " k"]:
+        """The group's residuals with the touched segments' coordinates ``x`` [12 t] and
+        the other segments' from ``q`` (which quadratic primitives do not read)."""
+        t = len(self.segments)
+        qt = x.reshape(t, 12)
+        qq = jnp.stack([qt[self.segments.index(s)] if s in self.segments else q[s] for s in range(self.n_segments)])
+        return jax.vmap(lambda a: eqx.combine(a, self.static)(qq))(self.stacked).reshape(-1)
+
+
+def _joint_groups(model: Model) -> list[_JointGroup]:
     groups, _ = _primitive_groups(model)
     out = []
-    for stacked, static, segs, rows in groups:
-        idx = np.asarray(segs)
+    S = model.n_segments
+    for stacked, static, segs, rows, degree in groups:
+        g = _JointGroup(stacked, static, segs, rows.reshape(-1), S)
+        if degree in (1, 2):
+            x0, q0 = jnp.zeros(12 * len(segs)), jnp.zeros((S, 12))
+            g = dataclasses.replace(g, phi0=g.residuals(x0, q0), J0=jax.jacrev(g.residuals)(x0, q0),
+                                    H0=jax.hessian(g.residuals)(x0, q0) if degree == 2 else None)
+        out.append(g)
+    return out
 
-        def residuals(q_touched, qf, stacked=stacked, static=static, segs=segs):
-            qq = jnp.stack([q_touched[segs.index(s)] if s in segs else qf[s] for s in range(S)])
-            return jax.vmap(lambda a: eqx.combine(a, static)(qq))(stacked).reshape(-1)
 
-        def frame(qf, residuals=residuals, idx=idx):
-            fixed = jax.lax.stop_gradient(qf)
-            return residuals(qf[idx], fixed), jax.jacrev(residuals)(qf[idx], fixed)  # [k], [k, t, 12]
-
-        phi, G = jax.vmap(frame)(q)
+def _group_jacobians(model: Model, q: Float[Array, "F S 12"], c: Float[Array, "F S 3"], groups=None):
+    """Per group of primitives (:func:`_joint_groups`, made from ``model`` unless given):
+    residuals ``[F, k]``, Jacobian ``[F, k, t, 6]`` with respect to the motions of the ``t``
+    segments the group touches, those segments, and the rows of the group's equations in
+    the model's order. Groups of degree 1 or 2 use their constant derivatives (``J0`` or
+    ``J0 + H0 x``); the others reverse-mode autodiff at ``q``."""
+    F = q.shape[0]
+    out = []
+    for g in _joint_groups(model) if groups is None else groups:
+        idx = np.asarray(g.segments)
+        x = q[:, idx].reshape(F, -1)
+        if g.H0 is not None:
+            # Phi(x) = Phi(0) + J0 x + x^T H0 x / 2 exactly; with G = J0 + H0 x that is
+            # Phi(0) + (J0 x + G x) / 2 (rounding ~1e-16 |x|^2, far below the tolerances)
+            G = g.J0 + jnp.einsum("kab,fb->fka", g.H0, x)
+            phi = g.phi0 + 0.5 * (x @ g.J0.T + jnp.einsum("fka,fa->fk", G, x))
+        elif g.J0 is not None:  # linear: Phi(x) = Phi(0) + J0 x
+            G = jnp.broadcast_to(g.J0, (F,) + g.J0.shape)
+            phi = g.phi0 + x @ g.J0.T
+        else:
+            fixed = jax.lax.stop_gradient(q)
+            phi = jax.vmap(g.residuals)(x, fixed)
+            G = jax.vmap(jax.jacrev(g.residuals))(x, fixed)
+        G = G.reshape(F, G.shape[1], len(idx), 12)
         J = _gradient_to_motion(G, q[:, None, idx], c[:, None, idx])  # [F, k, t, 6]
-        out.append((phi, J, segs, rows.reshape(-1)))
+        out.append((phi, J, g.segments, g.rows))
     return out
 
 
@@ -249,7 +302,7 @@ def marker_gradient_hessian(q: Float[Array, "F S 12"], mom: MarkerMoments):
     return jnp.concatenate([g_w, g_d], -1), inertia, W, c
 
 
-def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05):
+def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05, groups=None):
     """One Gauss-Newton SQP step for every frame: returns the moved ``q``, the step
     ``xi [F, S, 6]``, the joint residuals before the step (group order) and the joint
     multipliers (model order).
@@ -273,7 +326,7 @@ def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05):
         return jnp.concatenate([jnp.sum(Ii * x[..., None, :3], -1), x[..., 3:] * wi], -1)
 
     Hg = jnp.stack([h_inv(g[:, s], s) for s in range(S)], axis=1)  # [F, S, 6]
-    groups = _group_jacobians(model, q, c)
+    groups = _group_jacobians(model, q, c, groups)
     if not groups:
         xi = -Hg
         return _move(q, xi, c), xi, jnp.zeros((F, 0), q.dtype), jnp.zeros((F, 0), q.dtype)
@@ -357,6 +410,7 @@ def solve_sqp(
     max_steps: int,
     chunk_frames: int | None = None,
     max_step: float = 0.05,
+    moments: MarkerMoments | None = None,
 ):
     """Solve every frame from ``q0`` (projected onto the rigid manifold first).
 
@@ -368,6 +422,8 @@ def solve_sqp(
     ``<= step_tol`` in m and rad, then every constraint ``<= constraint_tol``),
     1 (not converged within ``max_steps``), 2 (non-finite). ``weights`` are zero for
     missing markers; every frame must have at least 3 weighted markers per segment.
+    ``moments``: :func:`~gojax.moments.marker_moments` of ``markers`` and ``weights``, when
+    the caller has them already.
     """
     F = q0.shape[0]
     if chunk_frames is not None and F > chunk_frames:
@@ -379,16 +435,20 @@ def solve_sqp(
             return x.reshape((n, chunk_frames) + x.shape[1:])
 
         def one(args):
-            return solve_sqp(model, *args, constraint_tol=constraint_tol, step_tol=step_tol, max_steps=max_steps, max_step=max_step)
+            q, m, w, mom = args
+            return solve_sqp(model, q, m, w, constraint_tol=constraint_tol, step_tol=step_tol, max_steps=max_steps,
+                             max_step=max_step, moments=mom)
 
-        out = jax.lax.map(one, (chunks(q0), chunks(markers), chunks(weights)))
+        mom = marker_moments(model, markers, weights) if moments is None else moments
+        out = jax.lax.map(one, (chunks(q0), chunks(markers), chunks(weights), jax.tree_util.tree_map(chunks, mom)))
         return tuple(x.reshape((n * chunk_frames,) + x.shape[2:])[:F] for x in out)
 
     from .solver import NONFINITE, NOT_CONVERGED, SUCCESS
 
-    mom = marker_moments(model, markers, weights)
+    mom = marker_moments(model, markers, weights) if moments is None else moments
     q = project_to_rigid(model, q0)
     n_joint = sum(j.n_equations for j in model.joints)
+    groups = _joint_groups(model)  # constant Jacobian parts, once outside the loop
 
     def cond(state):
         q, lam, done, nonfinite, steps, k = state
@@ -396,7 +456,7 @@ def solve_sqp(
 
     def body(state):
         q, lam, done, nonfinite, steps, k = state
-        q_new, xi, phi, lam_new = _step(model, q, mom, max_step)
+        q_new, xi, phi, lam_new = _step(model, q, mom, max_step, groups)
         finite = jnp.all(jnp.isfinite(q_new), axis=(-1, -2)) & jnp.all(jnp.isfinite(lam_new), axis=-1)
         # a frame is done once its step is negligible, or once it fails. The step closes
         # the linearised joints exactly, so the residual left is of the order of the step
