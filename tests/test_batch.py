@@ -54,8 +54,9 @@ def test_sharded_path_equals_the_single_device_path():
         model, a, _ = gj.synthetic.walking_trial(joints="PPS", n_frames=91, noise_mm=1.0, sta_mm=5.0, seed=3)
         _, b, _ = gj.synthetic.walking_trial(joints="PPS", n_frames=40, noise_mm=1.0, sta_mm=5.0, seed=4)
         heavy = model.with_weights(np.asarray(model.marker_weights) * np.linspace(0.5, 2.0, model.n_markers))
-        sols = gj.solve_many(model, [a, b]) + gj.solve_many([heavy, model], [a, b])
-        for sol, tr, mdl in zip(sols, [a, b, a, b], [model, model, heavy, model]):
+        # one model; then one model per trial (two calls of one shape: one compiled solver)
+        sols = gj.solve_many(model, [a, b]) + gj.solve_many([heavy, model], [a, a])
+        for sol, tr, mdl in zip(sols, [a, b, a, a], [model, model, heavy, model]):
             assert len(sol.q.sharding.device_set) == 2, sol.q.sharding
             ref = gj.solve(mdl, tr)
             assert len(ref.q.sharding.device_set) == 1
