@@ -3,6 +3,7 @@ the optimistix KKT-Newton solution, autodiff and finite differences of the objec
 constraints, and the fallback to the robust methods."""
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -37,6 +38,7 @@ def test_sqp_reaches_the_kkt_solution(joints):
     assert int(np.max(sol.steps)) <= 12
 
 
+@functools.lru_cache(maxsize=None)  # one synthetic trial per model for the tests below (jax arrays: immutable)
 def _frame(joints="PPS", frame=37, seed=0):
     model, trial, _ = gj.synthetic.walking_trial(joints=joints, n_frames=60, noise_mm=2.0, sta_mm=10.0, seed=seed)
     m = jnp.asarray(trial.select(model.marker_labels))[frame : frame + 1]
@@ -48,7 +50,7 @@ def _frame(joints="PPS", frame=37, seed=0):
 
 def test_marker_moments_give_the_gradient_and_gauss_newton_hessian():
     """Against autodiff of the objective through the rigid motion of every segment."""
-    model, q, m, w = _frame()
+    model, q, m, w = _frame("PPS")
     mom = sqp.marker_moments(model, m, w)
     g, inertia, W, c = sqp.marker_gradient_hessian(q, mom)
 
