@@ -98,12 +98,13 @@ def test_methods_and_batchings_agree():
     model, trial, _ = gj.synthetic.walking_trial(joints="UHS", n_frames=120, noise_mm=2.0, sta_mm=10.0, seed=2)
     ref = gj.solve(model, trial, method="kkt", batching="vmap")
     assert bool(np.all(ref.converged))
-    for method in ("kkt", "al", "auto"):
-        for batching in ("vmap", "map", "scan"):
-            sol = gj.solve(model, trial, method=method, batching=batching)
-            assert bool(np.all(sol.converged)), (method, batching, sol.report())
-            assert float(np.max(sol.constraint_residual)) <= 1e-10
-            np.testing.assert_allclose(np.asarray(sol.q), np.asarray(ref.q), atol=1e-8, err_msg=f"{method}/{batching}")
+    # batching applies to the per-frame optimistix solvers (kkt, al, and the fallback of auto);
+    # auto's fast path steps every frame at once, so one batching of it is enough here
+    for method, batching in [(m, b) for m in ("kkt", "al") for b in ("vmap", "map", "scan")] + [("auto", "map")]:
+        sol = gj.solve(model, trial, method=method, batching=batching)
+        assert bool(np.all(sol.converged)), (method, batching, sol.report())
+        assert float(np.max(sol.constraint_residual)) <= 1e-10
+        np.testing.assert_allclose(np.asarray(sol.q), np.asarray(ref.q), atol=1e-8, err_msg=f"{method}/{batching}")
 
 
 def test_redundant_constraints_fall_back_to_augmented_lagrangian():
