@@ -1,10 +1,12 @@
 from pathlib import Path
 
-import jax
 import numpy as np
 import pytest
 
-jax.config.update("jax_enable_x64", True)
+import gojax as gj
+
+# the tests compute with JAX on gojax's results: float64 for the whole process, as a user would
+gj.configure(x64=True)
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 
@@ -52,7 +54,7 @@ def _stay_below_the_memory_map_limit():
     and past the kernel's limit (vm.max_map_count) the next compilation segfaults. After a
     test, drop the compiled programs when the worker holds more than half of that limit."""
     yield
-    from gojax.cache import release_compiled_if_needed
+    from gojax.solver import release_compiled_if_needed
 
     release_compiled_if_needed(0.5)
 

@@ -9,7 +9,7 @@ import pytest
 from conftest import shared_data
 
 import gojax as gj
-from gojax import calibration as cal
+from gojax.subject import _static as cal
 from gojax import synthetic
 from gojax.model import FOOT, PELVIS, SHANK, THIGH
 
@@ -61,7 +61,7 @@ def test_reproduces_the_synthetic_subject():
     static = synthetic_static()
     np.testing.assert_allclose(m, static.select(c.model.marker_labels)[0], atol=1e-12)
     # averaged geometry = the reference pose's geometry; rigid constraints hold exactly
-    L, a, b, g = (np.asarray(x) for x in gj.natural.geometry(q))
+    L, a, b, g = (np.asarray(x) for x in gj.geometry.geometry(q))
     np.testing.assert_allclose(L, np.asarray(c.model.length), atol=1e-12)
     np.testing.assert_allclose(a, np.asarray(c.model.alpha), atol=1e-12)
 
@@ -89,7 +89,7 @@ def test_frames_reference_leaves_mechanisms_in_segment_frames():
 def test_averaging_over_a_noisy_static():
     c = gj.calibrate_static(synthetic_static(n_frames=200, noise_m=1e-3, seed=3), "SSS", markerset=SYNTH_SET)
     _, q_true, _ = synthetic.reference_subject()
-    L_true = np.asarray(gj.natural.geometry(q_true)[0])
+    L_true = np.asarray(gj.geometry.geometry(q_true)[0])
     np.testing.assert_allclose(np.asarray(c.model.length)[:3], L_true[:3], atol=1e-3)
     assert max(c.marker_spread_mm.values()) < 5.0
 
@@ -129,7 +129,7 @@ def test_select_markers_and_its_errors():
     keep = [c.model.marker_labels.index(x) for x in trial_labels]
     np.testing.assert_array_equal(np.asarray(sub.marker_coords), np.asarray(c.model.marker_coords)[keep])
     assert gj.select_markers(c.model, c.model.marker_labels) is c.model
-    with pytest.raises(gj.CalibrationError, match="thigh has 2 marker"):
+    with pytest.raises(gj.SubjectError, match="thigh has 2 marker"):
         gj.select_markers(c.model, [x for x in c.model.marker_labels if x not in ("RTH1", "RTH2", "RTH3", "RGTR")])
     # build_model(labels=...) gives the same restricted model
     m2 = gj.build_model(synthetic_static(), "SSS", markerset=SYNTH_SET, labels=trial_labels)
@@ -144,7 +144,7 @@ def test_collinear_markers_are_refused():
 
     static = synthetic_static(edit=line_up)
     labels = [x for x in static.labels if x not in ("RMFE", "RLFE")]
-    with pytest.raises(gj.CalibrationError, match="collinear"):
+    with pytest.raises(gj.SubjectError, match="collinear"):
         gj.build_model(static, "SSS", markerset=SYNTH_SET, labels=labels)
 
 
@@ -158,15 +158,15 @@ def test_missing_landmark_is_reported():
 
 def test_unit_errors():
     # metres declared as millimetres (1000x too small), or a wrong scale the other way
-    with pytest.raises(gj.CalibrationError, match="x too small.*units"):
+    with pytest.raises(gj.SubjectError, match="x too small.*units"):
         gj.build_model(synthetic_static(scale=1e-3), "SSS", markerset=SYNTH_SET)
-    with pytest.raises(gj.CalibrationError, match=r"\d+x too large.*units"):
+    with pytest.raises(gj.SubjectError, match=r"\d+x too large.*units"):
         gj.build_model(synthetic_static(scale=30.0), "SSS", markerset=SYNTH_SET)
     c = gj.calibrate_static(synthetic_static(), "SSS", markerset=SYNTH_SET)
     _, trial, _ = synthetic.walking_trial("SSS", n_frames=20)
     trial_mm = gj.Trial(trial.markers * 1e-3, trial.labels, trial.rate)  # e.g. metres declared as mm
     model = gj.select_markers(c.model, trial.labels)
-    with pytest.raises(gj.CalibrationError, match="units"):
+    with pytest.raises(gj.SubjectError, match="units"):
         gj.check_trial(model, trial_mm)
     gaps = gj.check_trial(model, trial)
     assert gaps["frames_with_missing_markers"] == 0 and gaps["segment_short_frames"] == {}
@@ -183,7 +183,7 @@ def test_check_trial_reports_gaps():
     g = gj.check_trial(model, gappy)
     assert g["longest_gap_frames"]["RTH1"] == 30
     assert g["segment_short_frames"] == {"thigh": list(range(10, 40))}
-    with pytest.raises(gj.CalibrationError, match="lacks the model's markers"):
+    with pytest.raises(gj.SubjectError, match="lacks the model's markers"):
         gj.check_trial(c.model, gj.Trial(trial.markers[:, :5], trial.labels[:5], trial.rate))
 
 

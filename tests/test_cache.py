@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import gojax as gj
-from gojax.cache import memory_maps, release_compiled_if_needed
+from gojax.solver import memory_maps, release_compiled_if_needed
 
 
 def test_release_unmaps_compiled_programs_and_solving_goes_on():

@@ -28,7 +28,7 @@ import pytest
 from conftest import shared_data
 
 import gojax as gj
-from gojax.calibrate import (
+from gojax.fitting._fit import (
     NORMAL_UNIT,
     _residuals,
     _MarkerProblem,
@@ -38,8 +38,8 @@ from gojax.calibrate import (
     resolve_params,
     solve_differentiable,
 )
-from gojax.mechanisms import REFERENCE_SHANK_LENGTH, mechanism_joint
-from gojax.trial import as_marker_array
+from gojax.model import REFERENCE_SHANK_LENGTH, mechanism_joint
+from gojax.solver import as_marker_array
 
 SETTINGS = gj.SolverSettings(method="kkt", batching="map")
 LIGAMENTS = ("ACL", "PCL", "MCL")

@@ -13,7 +13,7 @@ from test_build_model import SYNTH_SET, synthetic_static
 import gojax as gj
 from gojax import synthetic
 from gojax.cli import main
-from gojax.outputs import ANGLE_COLUMNS, DISPLACEMENT_COLUMNS
+from gojax.data import ANGLE_COLUMNS, DISPLACEMENT_COLUMNS
 
 
 def write_trc(path, trial, units="mm", z_up=True, scale=None):

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from ezc3d import ezc3d as ezc3d_swig
 
-from gojax.io import (
+from gojax.data._io import (
     AxesGuess,
     ForcePlate,
     TrialFileError,
@@ -26,7 +26,7 @@ from gojax.io import (
     load_trial,
     to_standard_frame,
 )
-from gojax.trial import Trial
+from gojax import Trial
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 

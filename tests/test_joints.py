@@ -7,7 +7,7 @@ import pytest
 from conftest import random_segment
 
 import gojax as gj
-from gojax import natural
+from gojax.geometry import _natural as natural
 
 
 def _random_q(rng, S=4):

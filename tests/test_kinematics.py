@@ -6,8 +6,8 @@ import pytest
 from conftest import random_segment
 
 import gojax as gj
-from gojax import frames, natural
-from gojax.kinematics import _zxy, _zyx
+from gojax.geometry import _frames as frames, _natural as natural
+from gojax.kinematics._jcs import _zxy, _zyx
 
 
 def _rot(axis, deg):

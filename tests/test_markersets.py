@@ -6,7 +6,7 @@ import pytest
 from conftest import shared_data
 
 import gojax as gj
-from gojax import markersets as ms
+from gojax.subject import _markersets as ms
 
 OPENSIM_LABELS = [
     "R.ASIS", "L.ASIS", "V.Sacral", "R.Thigh.Upper", "R.Thigh.Front", "R.Thigh.Rear", "R.Knee.Lat", "R.Knee.Med",

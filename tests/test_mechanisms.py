@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import gojax as gj
-from gojax import mechanisms as M
-from gojax import passive as P
+from gojax.model import _mechanisms as M
+from gojax.kinematics import _passive as P
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from conftest import random_segment
 
-from gojax import frames, natural
+from gojax.geometry import _frames as frames, _natural as natural
 
 ANGLES = [(90.0, 90.0, 90.0), (70.0, 105.0, 80.0), (60.0, 115.0, 75.0), (110.0, 60.0, 100.0)]
 

@@ -15,7 +15,7 @@ import pytest
 from conftest import shared_data
 
 import gojax as gj
-from gojax import calibration as cal
+from gojax.subject import _static as cal
 from gojax.solver import SUCCESS, TOO_FEW_MARKERS
 
 DATASETS = {
@@ -131,7 +131,7 @@ def test_functional_calibration_biobuddy():
         dist = 1e3 * np.nanmedian(np.linalg.norm(diff, axis=-1))
         comp = 1e3 * np.nanmedian(np.stack([np.sum(diff * e, -1) for e in (x, y, z)], -1), axis=0)
         p, u = sara.in_trial(trial)
-        ep = gj.calibration._unit(trial.select(["RLFE"])[:, 0] - trial.select(["RMFE"])[:, 0])
+        ep = cal_module._unit(trial.select(["RLFE"])[:, 0] - trial.select(["RMFE"])[:, 0])
         ang = np.degrees(np.arccos(np.clip(np.abs(np.sum(ep * u, -1)), 0, 1)))
         kjc = 0.5 * (trial.select(["RLFE"])[:, 0] + trial.select(["RMFE"])[:, 0])
         v = kjc - p

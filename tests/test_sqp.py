@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import gojax as gj
-from gojax import sqp
-from gojax.initial import initial_guess
-from gojax.model import _frame_markers
+from gojax.solver import _sqp as sqp
+from gojax.solver import initial_guess
+from gojax.model._model import _frame_markers
 from gojax.solver import NOT_CONVERGED, SUCCESS
 
 # SSS, USS and SHS go through the fast path in test_solver.py too (exact recovery, agreement

@@ -8,7 +8,7 @@ import pytest
 
 import gojax as gj
 from gojax import study
-from gojax.demo import run_demo
+from gojax.study import run_demo
 
 
 def test_normalise_to_cycle_closed_form():

@@ -1,0 +1,70 @@
+"""Process-wide settings, changed only by an explicit call, and the float64 guard.
+
+Importing gojax changes nothing global. Every public function that computes with JAX
+runs under :func:`float64` (``jax.enable_x64(True)`` for the call only), so it computes in
+float64 whatever the process's setting. :func:`configure` is the explicit call that makes
+float64 the process default and turns on the persistent compilation cache; the
+``gojax`` command line makes it.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+__all__ = ["float64", "configure"]
+
+
+def float64(fn):
+    """Run ``fn`` with JAX's 64-bit types enabled (for the call only)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        import jax
+
+        with jax.enable_x64(True):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
+def configure(
+    *,
+    x64: bool = True,
+    cache: bool | str | os.PathLike = False,
+    cpu_devices: int | None = None,
+    single_thread_eigen: bool = True,
+):
+    """Set the process-wide options that gojax never sets on import.
+
+    Args:
+        x64: make float64 JAX's default for the whole process (``jax_enable_x64``), so
+            that your own JAX code on gojax's results stays in float64.
+        cache: True (the default folder, :func:`gojax.solver.default_cache_dir`) or a folder:
+            keep compiled programs on disk and reuse them in later processes.
+        cpu_devices: split the CPU into this many JAX devices (before JAX starts its
+            backend), so that :func:`gojax.solve` on a list of trials shards over them.
+        single_thread_eigen: add ``--xla_cpu_multi_thread_eigen=false`` to ``XLA_FLAGS``
+            (before JAX starts its backend; unless the flag is set already). XLA's
+            multi-threaded Eigen pool on the CPU has wedged (hung forever) on vmapped
+            graphs with nested while loops; this costs some speed on the CPU only.
+
+    Flags that go into ``XLA_FLAGS`` take effect only when called before JAX's first
+    computation in the process.
+    """
+    flags = os.environ.get("XLA_FLAGS", "")
+    if single_thread_eigen and "xla_cpu_multi_thread_eigen" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_cpu_multi_thread_eigen=false".strip()
+    if cpu_devices is not None:
+        flags = os.environ.get("XLA_FLAGS", "")
+        if "xla_force_host_platform_device_count" not in flags:
+            os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={int(cpu_devices)}".strip()
+    import jax
+
+    if x64:
+        jax.config.update("jax_enable_x64", True)
+    if cache:
+        from .solver._cache import enable_compilation_cache
+
+        return enable_compilation_cache(None if cache is True else cache)
+    return None

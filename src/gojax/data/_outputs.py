@@ -1,0 +1,299 @@
+"""Result files of a solved trial, readable by spreadsheets, OpenSim and plotting tools.
+
+Per trial (:func:`write_trial_outputs`):
+
+``angles.csv``
+    ``time`` (s), then ``hip_FE, hip_AA, hip_IER, knee_FE, knee_AA, knee_IER, ankle_FE,
+    ankle_AA, ankle_IER`` in degrees (clinical signs of :mod:`gojax.kinematics`: flexion,
+    dorsiflexion, adduction, inversion and internal rotation positive, either side).
+``displacements.csv``
+    ``time``, then ``knee_LM, knee_AP, knee_PD, ankle_LM, ankle_AP, ankle_PD, hip_LM, hip_AP,
+    hip_PD`` in millimetres (lateral, anterior, proximal positive; exactly 0 for S, U and H
+    joints; hip relative to its mean).
+``frames.csv``
+    per frame: ``time, result`` (code), ``status`` (its meaning, :data:`gojax.RESULT_NAMES`),
+    ``constraint_residual``, ``marker_rms_mm``, ``visible_markers``.
+``q.npz``
+    ``q [F, 4, 12]`` natural coordinates (m), ``time``, ``result``, ``constraint_residual``,
+    ``marker_residual [F, M]`` (m), ``marker_labels``, ``segment_names``.
+``kinematics.mot``
+    OpenSim storage (``inDegrees=yes``) with gait2354-style column names for the modelled side
+    ``s`` (``r``/``l``): ``hip_flexion_s``, ``hip_adduction_s``, ``hip_rotation_s``,
+    ``knee_angle_s`` (= -knee_FE: OpenSim's knee angle is negative in flexion),
+    ``knee_adduction_s``, ``knee_rotation_s``, ``ankle_angle_s`` (dorsiflexion +),
+    ``subtalar_angle_s`` (= ankle_AA, inversion +), ``ankle_rotation_s``, then the joint
+    displacements in metres ``knee_LM_s`` ... ``hip_PD_s``. The JCS definitions are those of
+    gojax, not of an OpenSim model: the names are for convenience.
+``angles.png``
+    the nine angles against time.
+``summary.json``
+    frames, converged_fraction, result counts and the frames of each outcome,
+    max_constraint_residual, marker_rms_mm (overall, ``per_marker``, ``per_segment``),
+    solve_seconds, compile_seconds, the calibration and the trial's gaps.
+
+Frames that did not converge (or could not be solved: too few markers) are kept as rows,
+with empty cells (CSV) or NaN (``.mot``), and listed in ``summary.json`` and ``frames.csv``:
+no frame is dropped.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "ANGLE_COLUMNS",
+    "DISPLACEMENT_COLUMNS",
+    "OUTCOME_KEYS",
+    "plot_angles",
+    "summarise",
+    "write_csv",
+    "write_mot",
+    "write_trial_outputs",
+]
+
+ANGLE_COLUMNS = tuple(f"{j}_{a}" for j in ("hip", "knee", "ankle") for a in ("FE", "AA", "IER"))
+DISPLACEMENT_COLUMNS = tuple(f"{j}_{d}" for j in ("knee", "ankle", "hip") for d in ("LM", "AP", "PD"))
+
+_MOT_ANGLES = {
+    "hip_FE": ("hip_flexion", 1.0),
+    "hip_AA": ("hip_adduction", 1.0),
+    "hip_IER": ("hip_rotation", 1.0),
+    "knee_FE": ("knee_angle", -1.0),
+    "knee_AA": ("knee_adduction", 1.0),
+    "knee_IER": ("knee_rotation", 1.0),
+    "ankle_FE": ("ankle_angle", 1.0),
+    "ankle_AA": ("subtalar_angle", 1.0),
+    "ankle_IER": ("ankle_rotation", 1.0),
+}
+
+
+#: Short names of the solver's result codes in ``summary.json``.
+OUTCOME_KEYS = {0: "converged", 1: "not_converged", 2: "nonfinite", 3: "too_few_markers"}
+
+
+def _fmt(x: float, digits: int = 6) -> str:
+    return "" if not np.isfinite(x) else f"{x:.{digits}f}"
+
+
+def write_csv(path, time, columns: dict, digits: int = 6) -> Path:
+    """A CSV file: ``time`` then ``columns`` (name -> ``[F]``); NaN becomes an empty cell."""
+    path = Path(path)
+    names = list(columns)
+    data = np.column_stack([np.asarray(time, float)] + [np.asarray(columns[n], float) for n in names])
+    with path.open("w", encoding="utf-8", newline="") as f:
+        f.write(",".join(["time"] + names) + "\n")
+        for row in data:
+            f.write(",".join([_fmt(row[0], 6)] + [_fmt(x, digits) for x in row[1:]]) + "\n")
+    return path
+
+
+def write_mot(path, time, columns: dict, name: str = "gojax", in_degrees: bool = True) -> Path:
+    """An OpenSim storage file (``.mot``): header, ``endheader``, tab-separated table (NaN as ``NaN``)."""
+    path = Path(path)
+    names = list(columns)
+    data = np.column_stack([np.asarray(time, float)] + [np.asarray(columns[n], float) for n in names])
+    lines = [
+        str(name),
+        "version=1",
+        f"nRows={data.shape[0]}",
+        f"nColumns={data.shape[1]}",
+        f"inDegrees={'yes' if in_degrees else 'no'}",
+        "endheader",
+        "\t".join(["time"] + names),
+    ]
+    for row in data:
+        lines.append("\t".join("NaN" if not np.isfinite(x) else f"{x:.8f}" for x in row))
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _tables(kin, ok):
+    cols = kin.table(("hip", "knee", "ankle"))
+    angles, disps = {}, {}
+    for c in ANGLE_COLUMNS:
+        v = np.asarray(cols.get(c, np.full(ok.shape, np.nan)), float).copy()
+        v[~ok] = np.nan
+        angles[c] = v
+    for c in DISPLACEMENT_COLUMNS:
+        v = np.asarray(cols.get(c, np.full(ok.shape, np.nan)), float).copy()
+        v[~ok] = np.nan
+        disps[c] = v
+    return angles, disps
+
+
+def plot_angles(path, time, angles: dict, title: str = "", label: str = "gojax") -> Path:
+    """A 3x3 figure of the joint angles (rows hip, knee, ankle; columns FE, AA, IER), PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    names = {
+        "hip": ("flexion (+) / extension", "adduction (+) / abduction", "internal (+) / external rotation"),
+        "knee": ("flexion (+) / extension", "adduction (+) / abduction", "internal (+) / external rotation"),
+        "ankle": ("dorsiflexion (+) / plantarflexion", "inversion (+) / eversion", "internal (+) / external rotation"),
+    }
+    fig, axes = plt.subplots(3, 3, figsize=(13, 9), sharex=True, constrained_layout=True)
+    t = np.asarray(time, float)
+    for r, j in enumerate(("hip", "knee", "ankle")):
+        for c, a in enumerate(("FE", "AA", "IER")):
+            ax = axes[r, c]
+            y = angles[f"{j}_{a}"]
+            ax.plot(t, y, lw=1.5, label=label)
+            missing = ~np.isfinite(y)
+            if missing.any() and np.isfinite(y).any():
+                ax.fill_between(t, 0, 1, where=missing, transform=ax.get_xaxis_transform(), color="0.85",
+                                label="not solved", step="mid")
+            ax.ticklabel_format(axis="y", useOffset=False)
+            fin = y[np.isfinite(y)]
+            if fin.size and np.ptp(fin) < 2.0:  # a locked angle: show it flat, not its rounding noise
+                mid = 0.5 * (fin.max() + fin.min())
+                ax.set_ylim(mid - 2.0, mid + 2.0)
+            ax.set_title(f"{j} {names[j][c]}", fontsize=9)
+            ax.set_ylabel("angle (deg)")
+            ax.grid(alpha=0.3)
+            if r == 2:
+                ax.set_xlabel("time (s)")
+            if r == 0 and c == 0:
+                ax.legend(fontsize=8, loc="best")
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def _ranges(frames) -> list:
+    """[[start, stop], ...] inclusive runs of consecutive frame indices."""
+    frames = list(map(int, frames))
+    out = []
+    for f in frames:
+        if out and f == out[-1][1] + 1:
+            out[-1][1] = f
+        else:
+            out.append([f, f])
+    return out
+
+
+def _num(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def summarise(model, trial, sol, *, timing: dict | None = None, calibration=None, gaps: dict | None = None,
+              extra: dict | None = None) -> dict:
+    """The ``summary.json`` content of a solved trial (JSON-friendly; NaN as null)."""
+    from ..model._model import segment_marker_rms
+    from ..solver import RESULT_NAMES, SUCCESS
+
+    res = np.asarray(sol.result)
+    F = int(res.size)
+    mr = np.asarray(sol.marker_residual)
+    cr = np.asarray(sol.constraint_residual)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        per_marker = {lab: _num(1e3 * np.sqrt(np.nanmean(mr[:, k] ** 2))) for k, lab in enumerate(model.marker_labels)}
+        overall = _num(1e3 * np.sqrt(np.nanmean(mr**2))) if np.isfinite(mr).any() else None
+        max_marker = _num(1e3 * np.nanmax(mr)) if np.isfinite(mr).any() else None
+        max_cr = _num(np.nanmax(cr)) if np.isfinite(cr).any() else None
+    outcomes = {}
+    for code, meaning in RESULT_NAMES.items():
+        fr = np.flatnonzero(res == code)
+        if fr.size:
+            outcomes[OUTCOME_KEYS.get(code, str(code))] = {
+                "code": int(code), "count": int(fr.size), "frames": _ranges(fr) if code != SUCCESS else None, "meaning": meaning,
+            }
+    time = np.asarray(trial.time if hasattr(trial, "time") else np.arange(F), float)
+    out = {
+        "trial": getattr(trial, "name", "trial"),
+        "model": model.joint_model,
+        "side": model.side,
+        "frames": F,
+        "time_range_s": [_num(time[0]), _num(time[-1])] if F else None,
+        "rate_hz": _num(getattr(trial, "rate", float("nan"))),
+        "converged_fraction": float(np.mean(res == SUCCESS)) if F else 0.0,
+        "converged_frames": int(np.sum(res == SUCCESS)),
+        "outcomes": outcomes,
+        "max_constraint_residual": max_cr,
+        "marker_rms_mm": overall,
+        "max_marker_error_mm": max_marker,
+        "marker_rms_mm_per_marker": per_marker,
+        "marker_rms_mm_per_segment": {k: _num(v) for k, v in segment_marker_rms(model, mr).items()},
+        "markers": list(model.marker_labels),
+        "solve_seconds": None if timing is None else _num(timing["solve_seconds"]),
+        "compile_seconds": None if timing is None else _num(timing["compile_seconds"]),
+    }
+    if timing is not None and "staged" in timing:
+        out["staged_solve"] = bool(timing["staged"])
+    if gaps is not None:
+        out["gaps"] = {
+            "frames_with_missing_markers": gaps["frames_with_missing_markers"],
+            "missing_frames_per_marker": gaps["missing_frames"],
+            "longest_gap_frames": gaps["longest_gap_frames"],
+            "segments_with_too_few_markers": {k: _ranges(v) for k, v in gaps["segment_short_frames"].items()},
+        }
+    if calibration is not None:
+        out["calibration"] = calibration.info()
+    if extra:
+        out.update(extra)
+    return out
+
+
+def write_trial_outputs(out_dir, model, trial, sol, kin=None, summary: dict | None = None, *, plot: bool = True) -> dict:
+    """Write every result file of one solved trial into ``out_dir`` (created); returns name -> path."""
+    from ..kinematics._jcs import joint_kinematics
+    from ..solver import RESULT_NAMES, SUCCESS
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if kin is None:
+        kin = joint_kinematics(model, sol.q)
+    res = np.asarray(sol.result)
+    ok = res == SUCCESS
+    time = np.asarray(trial.time, float)
+    angles, disps = _tables(kin, ok)
+    paths = {}
+    paths["angles.csv"] = write_csv(out / "angles.csv", time, angles)
+    paths["displacements.csv"] = write_csv(out / "displacements.csv", time, disps)
+    mr = np.asarray(sol.marker_residual)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        rms = 1e3 * np.sqrt(np.nanmean(mr**2, axis=1))
+    vis = np.isfinite(mr).sum(1)
+    with (out / "frames.csv").open("w", encoding="utf-8") as f:
+        f.write("time,result,status,constraint_residual,marker_rms_mm,visible_markers\n")
+        cr = np.asarray(sol.constraint_residual)
+        for k in range(len(res)):
+            status = RESULT_NAMES.get(int(res[k]), "unknown").split(" (")[0].replace(",", ";")
+            f.write(f"{time[k]:.6f},{int(res[k])},{status},{'' if not np.isfinite(cr[k]) else f'{cr[k]:.3e}'},"
+                    f"{_fmt(rms[k], 3)},{int(vis[k])}\n")
+    paths["frames.csv"] = out / "frames.csv"
+    np.savez_compressed(
+        out / "q.npz",
+        q=np.asarray(sol.q),
+        time=time,
+        result=res,
+        constraint_residual=np.asarray(sol.constraint_residual),
+        marker_residual=mr,
+        marker_labels=np.array(model.marker_labels),
+        segment_names=np.array(model.segment_names),
+    )
+    paths["q.npz"] = out / "q.npz"
+    s = "r" if model.side == "right" else "l"
+    mot = {f"{_MOT_ANGLES[c][0]}_{s}": _MOT_ANGLES[c][1] * angles[c] for c in ANGLE_COLUMNS}
+    mot.update({f"{c}_{s}": 1e-3 * disps[c] for c in DISPLACEMENT_COLUMNS})
+    paths["kinematics.mot"] = write_mot(out / "kinematics.mot", time, mot, name=f"gojax {model.joint_model} {getattr(trial, 'name', '')}")
+    if plot:
+        paths["angles.png"] = plot_angles(
+            out / "angles.png", time, angles, title=f"{getattr(trial, 'name', '')}: {model.joint_model} model, {model.side} limb",
+            label=f"gojax {model.joint_model}",
+        )
+    if summary is not None:
+        (out / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+        paths["summary.json"] = out / "summary.json"
+    return paths

@@ -1,0 +1,163 @@
+"""Natural coordinates of a rigid segment (Dumas & Chèze 2007).
+
+A segment's natural coordinates are ``Q = [u, rP, rD, w]`` (12 numbers, metres for
+the points, unitless for the unit vectors ``u`` and ``w``), laid out in that order
+along the last axis. ``v = rP - rD`` is *not* normalised: ``|v| = L``, the segment
+length. The segment's shape is fixed by ``L`` and the three angles of its
+(non-orthogonal) frame::
+
+    alpha = angle(v, w),   beta = angle(u, w),   gamma = angle(u, v)
+
+A point embedded in the segment has natural coordinates ``n = (n1, n2, n3)`` with
+``r = rP + n1 u + n2 v + n3 w``; a direction drops the translation,
+``d = n1 u + n2 v + n3 w``. All functions here are pure, work on arrays of any
+leading batch shape and are differentiable.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+from .._config import float64
+
+__all__ = [
+    "split",
+    "assemble",
+    "point",
+    "direction",
+    "interpolation_matrix",
+    "direction_matrix",
+    "geometry",
+    "cross",
+    "rigid_body_constraints",
+    "point_coordinates",
+    "direction_coordinates",
+    "DISTAL",
+    "PROXIMAL",
+]
+
+#: Natural coordinates of the proximal endpoint rP.
+PROXIMAL = (0.0, 0.0, 0.0)
+#: Natural coordinates of the distal endpoint rD.
+DISTAL = (0.0, -1.0, 0.0)
+
+
+@float64
+def split(q: Float[Array, "*batch 12"]):
+    """Return ``(u, rP, rD, w)``, each ``[..., 3]``."""
+    return q[..., 0:3], q[..., 3:6], q[..., 6:9], q[..., 9:12]
+
+
+@float64
+def assemble(u, rP, rD, w) -> Float[Array, "*batch 12"]:
+    """Inverse of :func:`split`."""
+    return jnp.concatenate([u, rP, rD, w], axis=-1)
+
+
+def _basis(q):
+    u, rP, rD, w = split(q)
+    return u, rP - rD, w
+
+
+@float64
+def point(q: Float[Array, "*batch 12"], n: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3"]:
+    """Position ``N(n) Q`` of the embedded point with natural coordinates ``n`` (metres)."""
+    u, rP, rD, w = split(q)
+    return rP + n[..., 0:1] * u + n[..., 1:2] * (rP - rD) + n[..., 2:3] * w
+
+
+@float64
+def direction(q: Float[Array, "*batch 12"], n: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3"]:
+    """Embedded direction ``N_dir(n) Q = n1 u + n2 v + n3 w``."""
+    u, v, w = _basis(q)
+    return n[..., 0:1] * u + n[..., 1:2] * v + n[..., 2:3] * w
+
+
+@float64
+def interpolation_matrix(n: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3 12"]:
+    """``N(n) = [n1 I, (1 + n2) I, -n2 I, n3 I]`` so that ``point(q, n) == N(n) @ q``."""
+    eye = jnp.eye(3, dtype=jnp.result_type(n, float))
+    n1, n2, n3 = (n[..., i, None, None] for i in range(3))
+    return jnp.concatenate([n1 * eye, (1.0 + n2) * eye, -n2 * eye, n3 * eye], axis=-1)
+
+
+@float64
+def direction_matrix(n: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3 12"]:
+    """``N_dir(n) = [n1 I, n2 I, -n2 I, n3 I]`` so that ``direction(q, n) == N_dir(n) @ q``."""
+    eye = jnp.eye(3, dtype=jnp.result_type(n, float))
+    n1, n2, n3 = (n[..., i, None, None] for i in range(3))
+    return jnp.concatenate([n1 * eye, n2 * eye, -n2 * eye, n3 * eye], axis=-1)
+
+
+def _angle(a, b):
+    na = jnp.linalg.norm(a, axis=-1)
+    nb = jnp.linalg.norm(b, axis=-1)
+    cross = jnp.linalg.norm(jnp.cross(a, b), axis=-1)
+    return jnp.arctan2(cross, jnp.sum(a * b, axis=-1) * jnp.ones_like(na * nb))
+
+
+@float64
+def geometry(q: Float[Array, "*batch 12"]):
+    """Segment shape ``(L, alpha, beta, gamma)`` measured on ``q`` (metres, radians)."""
+    u, v, w = _basis(q)
+    return jnp.linalg.norm(v, axis=-1), _angle(v, w), _angle(u, w), _angle(u, v)
+
+
+@float64
+def rigid_body_constraints(
+    q: Float[Array, "*batch 12"],
+    length: Float[Array, "*batch"],
+    alpha: Float[Array, "*batch"],
+    beta: Float[Array, "*batch"],
+    gamma: Float[Array, "*batch"],
+) -> Float[Array, "*batch 6"]:
+    """The six rigid-body constraints of a segment, in this order::
+
+        |u|^2 - 1,  u.v - L cos(gamma),  u.w - cos(beta),
+        |v|^2 - L^2,  v.w - L cos(alpha),  |w|^2 - 1
+
+    Units: unitless, metres, unitless, square metres, metres, unitless.
+    """
+    u, v, w = _basis(q)
+    dot = lambda a, b: jnp.sum(a * b, axis=-1)  # noqa: E731
+    return jnp.stack(
+        [
+            dot(u, u) - 1.0,
+            dot(u, v) - length * jnp.cos(gamma),
+            dot(u, w) - jnp.cos(beta),
+            dot(v, v) - length**2,
+            dot(v, w) - length * jnp.cos(alpha),
+            dot(w, w) - 1.0,
+        ],
+        axis=-1,
+    )
+
+
+@float64
+def cross(a: Float[Array, "*batch 3"], b: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3"]:
+    """``a x b`` written element-wise (fuses with its neighbours across batch axes)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def _basis_matrix(q):
+    u, v, w = _basis(q)
+    return jnp.stack([u, v, w], axis=-1)  # columns u, v, w
+
+
+@float64
+def point_coordinates(q: Float[Array, "*batch 12"], r: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3"]:
+    """Natural coordinates of the point ``r`` in segment ``q``.
+
+    This is the non-orthogonal projection of ``r - rP`` on ``(u, v, w)``
+    (Desroches et al. 2010), i.e. Cramer's rule on ``[u v w] n = r - rP``.
+    """
+    _, rP, _, _ = split(q)
+    return jnp.linalg.solve(_basis_matrix(q), (r - rP)[..., None])[..., 0]
+
+
+@float64
+def direction_coordinates(q: Float[Array, "*batch 12"], d: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3"]:
+    """Natural coordinates of the direction ``d`` in segment ``q`` (``[u v w] n = d``)."""
+    return jnp.linalg.solve(_basis_matrix(q), d[..., None])[..., 0]

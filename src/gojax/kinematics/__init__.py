@@ -1,0 +1,7 @@
+"""Joint coordinate systems, joint angles and displacements, passive paths of mechanisms.
+"""
+
+from ._jcs import JointKinematics, joint_kinematics, joint_angles_displacements, joint_matrix, ANGLE_NAMES, DISPLACEMENT_NAMES
+from ._passive import MechanismPath, mechanism_path, reference_pose, relative_motion_jacobian, path_transforms
+
+__all__ = ['JointKinematics', 'joint_kinematics', 'joint_angles_displacements', 'joint_matrix', 'ANGLE_NAMES', 'DISPLACEMENT_NAMES', 'MechanismPath', 'mechanism_path', 'reference_pose', 'relative_motion_jacobian', 'path_transforms']

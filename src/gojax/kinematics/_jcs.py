@@ -1,0 +1,159 @@
+"""Joint coordinate systems, joint angles and joint displacements.
+
+For a joint between a proximal segment p and a distal segment d, the joint matrix
+is ``T = T_p^-1 T_d`` with ``T_p`` the proximal segment's Bwu frame (origin rD_p)
+and ``T_d`` the distal segment's Buv frame (origin rP_d; Buw for the foot), as in
+Dumas & Chèze 2007 / Dumas et al. 2012.
+
+Angles (degrees), from the rotation ``R`` of ``T``:
+
+* hip and knee, mobile sequence ZXY: ``FE = atan2(-R12, R22)`` about the proximal
+  Z (lateral) axis, ``AA = asin(R32)`` about the floating axis,
+  ``IER = atan2(-R31, R33)`` about the distal Y (long) axis;
+* ankle, mobile ZYX: ``FE = atan2(R21, R11)``, ``AA = asin(-R31)``,
+  ``IER = atan2(R32, R33)`` (distal X = the foot's u, its superior axis).
+
+Reported in the clinical convention, for either side: **flexion +** at hip and knee
+(the knee's raw ZXY angle is extension-positive and is negated),
+**dorsiflexion +** at the ankle (raw angle minus 90 degrees, since the foot's X axis
+is superior), **adduction +** at hip and knee and **inversion +** at the ankle (the raw
+ZYX angle about the floating axis, which points posterior, is negated),
+**internal rotation +**. For a left
+limb (whose ``w`` axes point to the right, i.e. medially) AA and IER are negated so
+that mirrored motions give equal angles.
+
+Displacements (millimetres): ``d = T[0:3, 3]`` decomposed on the non-orthogonal
+JCS axes ``e1 = Z_p``, ``e2 = unit(Y_d x e1)``, ``e3 = Y_d`` (ankle:
+``e2 = unit(e1 x X_d)``, ``e3 = X_d``), reported as LM (lateral +), AP (anterior +)
+and PD (proximal +). They are exactly 0 for S, U and H joints; hip displacements
+are relative to their mean over the frames given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ..geometry import _frames as frames
+from ..model._model import FOOT, Model
+from .._config import float64
+
+__all__ = ["JointKinematics", "joint_kinematics", "joint_angles_displacements", "joint_matrix", "ANGLE_NAMES", "DISPLACEMENT_NAMES"]
+
+ANGLE_NAMES = ("FE", "AA", "IER")
+DISPLACEMENT_NAMES = ("LM", "AP", "PD")
+
+
+@dataclass(frozen=True)
+class JointKinematics:
+    """Joint angles (degrees) and displacements (millimetres) per joint name."""
+
+    angles: dict
+    displacements: dict
+
+    def table(self, joints=("hip", "knee", "ankle")):
+        """Columns ``{"hip_FE": [F], ...}`` of angles and displacements, as numpy."""
+        cols = {}
+        for j in joints:
+            if j in self.angles:
+                for k, n in enumerate(ANGLE_NAMES):
+                    cols[f"{j}_{n}"] = np.asarray(self.angles[j][:, k])
+        for j in joints:
+            if j in self.displacements:
+                for k, n in enumerate(DISPLACEMENT_NAMES):
+                    cols[f"{j}_{n}"] = np.asarray(self.displacements[j][:, k])
+        return cols
+
+
+@float64
+def joint_matrix(q_proximal: Float[Array, "*b 12"], q_distal: Float[Array, "*b 12"], distal_kind: str = "uv"):
+    """Rotation ``[..., 3, 3]`` and translation ``[..., 3]`` (metres) of ``T_p^-1 T_d``,
+    plus the distal frame's rotation expressed in the proximal frame."""
+    Rp, op = frames.segment_frame(q_proximal, "wu")
+    Rd, od = frames.segment_frame(q_distal, distal_kind)
+    RpT = jnp.swapaxes(Rp, -1, -2)
+    R = RpT @ Rd
+    d = jnp.einsum("...ij,...j->...i", RpT, od - op)
+    return R, d
+
+
+def _zxy(R):
+    fe = jnp.arctan2(-R[..., 0, 1], R[..., 1, 1])
+    aa = jnp.arcsin(jnp.clip(R[..., 2, 1], -1.0, 1.0))
+    ie = jnp.arctan2(-R[..., 2, 0], R[..., 2, 2])
+    return jnp.stack([fe, aa, ie], -1)
+
+
+def _zyx(R):
+    fe = jnp.arctan2(R[..., 1, 0], R[..., 0, 0])
+    aa = jnp.arcsin(jnp.clip(-R[..., 2, 0], -1.0, 1.0))
+    ie = jnp.arctan2(R[..., 2, 1], R[..., 2, 2])
+    return jnp.stack([fe, aa, ie], -1)
+
+
+def _decompose(d, e1, e2, e3):
+    E = jnp.stack([e1, e2, e3], -1)
+    return jnp.linalg.solve(E, d[..., None])[..., 0]
+
+
+def _unit(x):
+    return x / jnp.linalg.norm(x, axis=-1, keepdims=True)
+
+
+def _joint(q, proximal: int, distal: int, is_ankle: bool):
+    kind = "uw" if is_ankle else "uv"
+    R, d = joint_matrix(q[..., proximal, :], q[..., distal, :], kind)
+    e1 = jnp.broadcast_to(jnp.array([0.0, 0.0, 1.0]), d.shape)
+    if is_ankle:
+        xd = R[..., :, 0]
+        e2, e3 = _unit(jnp.cross(e1, xd)), xd
+        ang = _zyx(R)
+        disp = _decompose(d, e1, e2, e3) * jnp.array([1.0, -1.0, 1.0])  # e2 points posterior
+        # neutral foot: its X axis (u) is superior, so the raw FE is 90 degrees; the raw
+        # rotation about the floating (posterior) axis is eversion-positive
+        ang = (ang - jnp.array([jnp.pi / 2, 0.0, 0.0])) * jnp.array([1.0, -1.0, 1.0])
+    else:
+        yd = R[..., :, 1]
+        e2, e3 = _unit(jnp.cross(yd, e1)), yd
+        ang = _zxy(R)
+        disp = _decompose(d, e1, e2, e3)
+    return jnp.rad2deg(ang), 1e3 * disp
+
+
+@float64
+def joint_angles_displacements(model: Model, joint, q: Float[Array, "*batch S 12"]):
+    """Angles (degrees) and displacements (mm) of one joint of ``model`` (a
+    :class:`~gojax.joints.Joint` or its name) at ``q``, with the clinical signs of the
+    module docstring; hip displacements are *not* made relative to their mean here."""
+    j = model.joint(joint) if isinstance(joint, str) else joint
+    a, d = _joint(q, j.proximal, j.distal, j.distal == FOOT)
+    sign_a = jnp.array([-1.0 if j.name == "knee" else 1.0, 1.0, 1.0])
+    sign_d = jnp.array([1.0, 1.0, 1.0])
+    if model.side == "left":
+        sign_a = sign_a * jnp.array([1.0, -1.0, -1.0])
+        sign_d = sign_d * jnp.array([-1.0, 1.0, 1.0])
+    return a * sign_a, d * sign_d
+
+
+@float64
+def joint_kinematics(model: Model, q: Float[Array, "*batch S 12"]) -> JointKinematics:
+    """Angles and displacements of every joint of ``model`` at ``q`` (``[F, S, 12]``).
+
+    Returns a :class:`JointKinematics` with ``angles[name]`` ``[F, 3]`` degrees
+    (FE, AA, IER) and ``displacements[name]`` ``[F, 3]`` mm (LM, AP, PD), for each
+    of the model's joints ("ankle", "knee", "hip"). See the module docstring for the
+    sign conventions.
+    """
+    q = jnp.asarray(q, dtype=float)
+    angles, disps = {}, {}
+    for j in model.joints:
+        a, d = joint_angles_displacements(model, j, q)
+        if j.name == "hip":
+            d = d - jnp.nanmean(d.reshape(-1, 3), axis=0)
+        angles[j.name] = a
+        disps[j.name] = d
+    return JointKinematics(angles=angles, displacements=disps)

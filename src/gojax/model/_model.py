@@ -1,0 +1,234 @@
+"""The kinematic model: segments, markers and joints, as one differentiable pytree.
+
+Segments are indexed in the seed paper's order (0 foot, 1 shank, 2 thigh, 3 pelvis).
+A :class:`Model` holds every constant as an array leaf: segment shapes
+(L in metres, alpha/beta/gamma in radians), the natural coordinates of every marker
+in its segment and the marker weights, and the joint constraints. Labels, segment
+indices and names are static.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ..geometry import _natural as natural
+from ._primitives import AxisAngle, Joint, Spherical
+from .._config import float64
+
+__all__ = [
+    "Model",
+    "SEGMENTS",
+    "FOOT",
+    "SHANK",
+    "THIGH",
+    "PELVIS",
+    "constraints",
+    "model_markers",
+    "marker_residuals",
+    "spherical_joint",
+    "universal_joint",
+    "hinge_joint",
+    "segment_marker_rms",
+]
+
+SEGMENTS = ("foot", "shank", "thigh", "pelvis")
+FOOT, SHANK, THIGH, PELVIS = range(4)
+
+
+class Model(eqx.Module):
+    """A multibody kinematic model of the lower limb in natural coordinates.
+
+    Attributes:
+        segment_names: names of the segments, in the order of ``q[..., i, :]``.
+        length, alpha, beta, gamma: segment shapes ``[S]`` (metres, radians).
+        marker_labels: ``M`` marker labels, matched by name against a trial.
+        marker_segment: segment index of every marker (static).
+        marker_coords: ``[M, 3]`` natural coordinates of every marker in its segment.
+        marker_weights: ``[M]`` weights of the least-squares objective (1 by default).
+        joints: the joints, each a tuple of constraints.
+        side: "right" or "left" (the JCS sign conventions depend on it).
+    """
+
+    segment_names: tuple[str, ...] = eqx.field(static=True)
+    length: Float[Array, " S"]
+    alpha: Float[Array, " S"]
+    beta: Float[Array, " S"]
+    gamma: Float[Array, " S"]
+    marker_labels: tuple[str, ...] = eqx.field(static=True)
+    marker_segment: tuple[int, ...] = eqx.field(static=True)
+    marker_coords: Float[Array, "M 3"]
+    marker_weights: Float[Array, " M"]
+    joints: tuple[Joint, ...]
+    side: str = eqx.field(static=True, default="right")
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.segment_names)
+
+    @property
+    def n_markers(self) -> int:
+        return len(self.marker_labels)
+
+    @property
+    def n_constraints(self) -> int:
+        return 6 * self.n_segments + sum(j.n_equations for j in self.joints)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    def joint(self, name: str) -> Joint:
+        for j in self.joints:
+            if j.name == name:
+                return j
+        raise KeyError(f"model has no joint {name!r}; it has {self.joint_names}")
+
+    @property
+    def joint_model(self) -> str:
+        """The model string, ankle-knee-hip (e.g. "UHS")."""
+        kinds = {j.name: j.kind for j in self.joints}
+        return "".join(kinds.get(n, "?")[0] for n in ("ankle", "knee", "hip"))
+
+    @property
+    def constraint_names(self) -> tuple[str, ...]:
+        rigid = ("|u|^2-1", "u.v-Lcos(gamma)", "u.w-cos(beta)", "|v|^2-L^2", "v.w-Lcos(alpha)", "|w|^2-1")
+        names = [f"{s}:{r}" for s in self.segment_names for r in rigid]
+        for j in self.joints:
+            for k, c in enumerate(j.constraints):
+                label = j.names[k] if k < len(j.names) else type(c).__name__
+                names += [f"{j.name}:{label}" + (f"[{e}]" if c.n_equations > 1 else "") for e in range(c.n_equations)]
+        return tuple(names)
+
+    def with_weights(self, weights) -> Model:
+        """A copy with new marker weights ``[M]`` (or a dict label -> weight)."""
+        if isinstance(weights, dict):
+            unknown = sorted(set(weights) - set(self.marker_labels))
+            if unknown:
+                raise KeyError(f"unknown marker labels {unknown}; the model has {list(self.marker_labels)}")
+            w = np.asarray(self.marker_weights).copy()
+            for k, v in weights.items():
+                w[self.marker_labels.index(k)] = v
+            weights = w
+        weights = jnp.asarray(weights, dtype=float)
+        if weights.shape != (self.n_markers,):
+            raise ValueError(f"weights must have shape ({self.n_markers},), got {weights.shape}")
+        return eqx.tree_at(lambda m: m.marker_weights, self, weights)
+
+
+def _per_frame(fn, q, *extra):
+    """Apply ``fn(q[S,12], *extra) `` over any leading batch axes of ``q``."""
+    batch = q.shape[:-2]
+    flat = q.reshape((-1,) + q.shape[-2:])
+    if extra:
+        extra = tuple(e.reshape((-1,) + e.shape[len(batch):]) for e in extra)
+    out = jax.vmap(fn)(flat, *extra)
+    return out.reshape(batch + out.shape[1:])
+
+
+def _frame_constraints(model: Model, q: Float[Array, "S 12"]) -> Float[Array, " C"]:
+    rigid = natural.rigid_body_constraints(q, model.length, model.alpha, model.beta, model.gamma)
+    return jnp.concatenate([rigid.reshape(-1)] + [j(q) for j in model.joints])
+
+
+@float64
+def constraints(model: Model, q: Float[Array, "*batch S 12"]) -> Float[Array, "*batch C"]:
+    """Every rigid-body and joint constraint of ``model`` at ``q`` (``[..., n_constraints]``).
+
+    Order: 6 rigid-body constraints per segment (segment order), then each joint's
+    equations (see ``model.constraint_names``). Zero where satisfied.
+    """
+    q = jnp.asarray(q, dtype=float)
+    return _per_frame(lambda qq: _frame_constraints(model, qq), q)
+
+
+def _frame_markers(model: Model, q: Float[Array, "S 12"]) -> Float[Array, "M 3"]:
+    seg = np.asarray(model.marker_segment, dtype=int)
+    return natural.point(q[seg], model.marker_coords)
+
+
+@float64
+def model_markers(model: Model, q: Float[Array, "*batch S 12"]) -> Float[Array, "*batch M 3"]:
+    """Model-determined marker positions ``N(n_j) Q_i`` (metres)."""
+    q = jnp.asarray(q, dtype=float)
+    return _per_frame(lambda qq: _frame_markers(model, qq), q)
+
+
+@float64
+def marker_residuals(model: Model, q: Float[Array, "*batch S 12"], markers: Float[Array, "*batch M 3"]):
+    """Measured minus model marker positions ``[..., M, 3]`` (metres; NaN where missing)."""
+    return jnp.asarray(markers, dtype=float) - model_markers(model, q)
+
+
+# --------------------------------------------------------------------------- joints from a reference pose
+
+
+@float64
+def spherical_joint(name: str, proximal: int, distal: int, q_ref, centre=None) -> Joint:
+    """A spherical joint whose centre is ``centre`` (default: rP of the distal segment).
+
+    ``q_ref`` [S, 12] is a reference pose; the centre's natural coordinates in both
+    segments are taken from it.
+    """
+    q_ref = jnp.asarray(q_ref, dtype=float)
+    if centre is None:
+        centre = q_ref[distal, 3:6]
+    c = jnp.asarray(centre, dtype=float)
+    s = Spherical(
+        proximal=proximal,
+        distal=distal,
+        proximal_point=natural.point_coordinates(q_ref[proximal], c),
+        distal_point=natural.point_coordinates(q_ref[distal], c),
+    )
+    return Joint(name=name, kind="S", proximal=proximal, distal=distal, constraints=(s,), names=("centre",))
+
+
+def _axis_angle(a: int, na, b: int, nb, q_ref) -> AxisAngle:
+    na, nb = jnp.asarray(na, dtype=float), jnp.asarray(nb, dtype=float)
+    value = jnp.dot(natural.direction(q_ref[a], na), natural.direction(q_ref[b], nb))
+    return AxisAngle(segment_a=a, segment_b=b, direction_a=na, direction_b=nb, value=value)
+
+
+@float64
+def universal_joint(name: str, proximal: int, distal: int, q_ref, distal_axis) -> Joint:
+    """A universal joint: spherical, plus a constant angle between the proximal
+    segment's ``w`` and ``distal_axis`` (a unit direction of the distal segment, given
+    in the laboratory frame at ``q_ref``; the subtalar axis of the foot at the ankle).
+    """
+    q_ref = jnp.asarray(q_ref, dtype=float)
+    s = spherical_joint(name, proximal, distal, q_ref).constraints[0]
+    axis = jnp.asarray(distal_axis, dtype=float)
+    n_axis = natural.direction_coordinates(q_ref[distal], axis / jnp.linalg.norm(axis))
+    aa = _axis_angle(proximal, (0.0, 0.0, 1.0), distal, n_axis, q_ref)
+    return Joint(name=name, kind="U", proximal=proximal, distal=distal, constraints=(s, aa), names=("centre", "w_p.axis_d"))
+
+
+@float64
+def hinge_joint(name: str, proximal: int, distal: int, q_ref) -> Joint:
+    """A hinge about the proximal segment's ``w``: spherical plus constant
+    ``w_p . v_d = L_d cos(theta1)`` and ``w_p . u_d = cos(theta2)``."""
+    q_ref = jnp.asarray(q_ref, dtype=float)
+    s = spherical_joint(name, proximal, distal, q_ref).constraints[0]
+    a1 = _axis_angle(proximal, (0.0, 0.0, 1.0), distal, (0.0, 1.0, 0.0), q_ref)
+    a2 = _axis_angle(proximal, (0.0, 0.0, 1.0), distal, (1.0, 0.0, 0.0), q_ref)
+    return Joint(name=name, kind="H", proximal=proximal, distal=distal, constraints=(s, a1, a2), names=("centre", "w_p.v_d", "w_p.u_d"))
+
+
+@float64
+def segment_marker_rms(model: Model, marker_residual) -> dict:
+    """RMS marker residual (mm) per segment from a solution's ``marker_residual [F, M]`` (m)."""
+    r = np.asarray(marker_residual)
+    seg = np.asarray(model.marker_segment, int)
+    out = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for s, name in enumerate(model.segment_names):
+            x = r[:, seg == s]
+            out[name] = float(1e3 * np.sqrt(np.nanmean(x**2))) if np.isfinite(x).any() else float("nan")
+    return out
+

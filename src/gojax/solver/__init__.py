@@ -1,0 +1,32 @@
+"""Multibody kinematics optimisation of whole trials: :func:`solve`, its settings and results.
+
+:func:`solve` is the one entry point; a :class:`Solver` says how (a method object with its
+strategy fields, the fallback methods, the staged start of parallel mechanisms, padding);
+a :class:`Solution` holds per-frame results and result codes (:data:`RESULT_NAMES`).
+Below it: marker moments, the marker-based initial guess, the rigid-segment SQP, the
+optimistix KKT-Newton and augmented-Lagrangian methods, the implicit-differentiation rule,
+padding, and JAX's persistent compilation cache.
+"""
+
+from ._cache import default_cache_dir, enable_compilation_cache, memory_maps, release_compiled_if_needed
+from ._core import solve_arrays
+from ._implicit import implicit_solution
+from ._initial import MIN_MARKERS, initial_guess, initial_pose, kabsch_rotation
+from ._markers import MissingMarkersWarning, as_marker_array
+from ._moments import MarkerMoments, marker_moments
+from ._newton import kkt_residual
+from ._padding import frame_bucket, pad_markers, padded_model
+from ._results import NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
+from ._settings import BATCHINGS, AugmentedLagrangian, KKTNewton, Padding, RigidSQP, Solver
+from ._solve import frame_sharding, solve
+from ._sqp import full_multipliers, joint_jacobian, marker_gradient_hessian, project_to_rigid, solve_sqp
+
+__all__ = [
+    "solve", "Solver", "RigidSQP", "KKTNewton", "AugmentedLagrangian", "Padding", "BATCHINGS",
+    "Solution", "Timing", "RESULT_NAMES", "SUCCESS", "NOT_CONVERGED", "NONFINITE", "TOO_FEW_MARKERS",
+    "MissingMarkersWarning", "as_marker_array", "solve_arrays", "implicit_solution", "kkt_residual",
+    "frame_bucket", "padded_model", "pad_markers", "frame_sharding",
+    "MarkerMoments", "marker_moments", "MIN_MARKERS", "initial_guess", "initial_pose", "kabsch_rotation",
+    "solve_sqp", "project_to_rigid", "full_multipliers", "joint_jacobian", "marker_gradient_hessian",
+    "enable_compilation_cache", "default_cache_dir", "memory_maps", "release_compiled_if_needed",
+]

@@ -1,0 +1,132 @@
+"""The jitted whole-trial solve of one marker array: the computation behind :func:`gojax.solve`.
+
+For every frame, minimise ``f(Q) = 1/2 sum_j w_j |r_Mj - N(n_j) Q_seg(j)|^2`` subject to
+``Phi(Q) = 0`` (rigid-body and joint constraints), all frames of a trial in one call, by
+the :class:`~gojax.Solver`'s method, then its fallback methods on the frames not yet
+converged. Every Jacobian comes from autodiff; per-frame outcomes are result codes.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ..model._model import Model, _frame_constraints, _frame_markers
+from ._implicit import implicit_solution
+from ._initial import check_segments_have_markers, initial_pose
+from ._moments import marker_moments
+from ._newton import batched, kkt_residual
+from ._results import SUCCESS, TOO_FEW_MARKERS, Solution
+from ._settings import RigidSQP, Solver
+from ._sqp import solve_sqp
+
+__all__ = ["solve_arrays", "take_where"]
+
+
+def _kkt_G(x, theta):
+    model, m, w = theta
+    return kkt_residual(model, x, m, w)
+
+
+def take_where(need, first, second):
+    """Per frame, the second method's ``(q, lam, code, steps)`` where ``need``, else the
+    first's; steps add up."""
+    (q, lam, code, steps), (q2, lam2, code2, steps2) = first, second
+    return (
+        jnp.where(need[:, None, None], q2, q),
+        jnp.where(need[:, None], lam2, lam),
+        jnp.where(need, code2, code),
+        jnp.where(need, steps + steps2, steps),
+    )
+
+
+def _run_method(model, solver: Solver, method, q0, lam0, m, weights, moments):
+    if isinstance(method, RigidSQP):
+        return solve_sqp(
+            model, q0, m, weights,
+            constraint_tol=solver.constraint_tol, step_tol=method.step_tol, max_steps=method.max_steps,
+            chunk_frames=method.chunk_frames, max_step=method.max_step, moments=moments,
+        )
+    return batched(model, method, solver.constraint_tol, q0, lam0, m, weights)
+
+
+@eqx.filter_jit
+def solve_arrays(
+    model: Model, solver: Solver, markers: Float[Array, "F M 3"], q_init: Float[Array, "F S 12"] | None
+) -> Solution:
+    """Solve every frame of ``markers`` (metres, the model's order, NaN missing) with
+    ``solver.method`` and then, in turn, each of ``solver.fallback`` on the frames not yet
+    converged (each under ``lax.cond``: it runs only when some frame needs it).
+
+    ``q_init`` (NaN rows: the marker-based guess) only starts the iterations. The returned
+    ``q`` is differentiable in the model's constants and the markers, by implicit
+    differentiation of each frame's KKT conditions (:func:`implicit_solution`).
+    """
+    differentiable, markers_diff = model, markers
+    model, markers = jax.lax.stop_gradient(model), jax.lax.stop_gradient(markers)
+    F = markers.shape[0]
+    visible = jnp.all(jnp.isfinite(markers), axis=-1)
+    weights = jnp.where(visible, model.marker_weights[None, :], 0.0)
+    weights = jnp.where(weights > 0, weights, 0.0)
+    m = jnp.where(visible[..., None], markers, 0.0)
+    check_segments_have_markers(model)
+    moments = marker_moments(model, m, weights)
+    q0, determined = initial_pose(model, moments)
+    frame_ok = jnp.all(determined, axis=-1)
+    if q_init is not None:
+        q_init = jax.lax.stop_gradient(q_init)
+        q0 = jnp.where(jnp.all(jnp.isfinite(q_init), axis=(-1, -2))[:, None, None], q_init, q0)
+    # Frames whose pose cannot be determined are solved on a harmless stand-in and
+    # reported as TOO_FEW_MARKERS, so that no NaN enters the batched solve.
+    q_stand_in = q0[jnp.argmax(frame_ok)]
+    q0 = jnp.where(frame_ok[:, None, None], q0, q_stand_in)
+    m_stand_in = _frame_markers(model, q_stand_in)
+    m = jnp.where(frame_ok[:, None, None], m, m_stand_in)
+    weights = jnp.where(frame_ok[:, None], weights, model.marker_weights[None, :])
+    moments_stand_in = marker_moments(model, m_stand_in[None], model.marker_weights[None, :])
+    moments = jax.tree_util.tree_map(
+        lambda a, b: jnp.where(frame_ok.reshape((F,) + (1,) * (a.ndim - 1)), a, b), moments, moments_stand_in
+    )  # the moments of the markers solved (stand-ins included), computed once
+    lam0 = jnp.zeros((F, model.n_constraints), dtype=q0.dtype)
+
+    out = _run_method(model, solver, solver.method, q0, lam0, m, weights, moments)
+    fallback = jnp.zeros(F, dtype=bool)
+    for method in solver.fallback:
+        need = (out[2] != SUCCESS) & frame_ok
+        fallback = fallback | need
+        first = out
+        out = jax.lax.cond(
+            jnp.any(need),
+            lambda _, method=method, first=first, need=need: take_where(
+                need, first, _run_method(model, solver, method, q0, lam0, m, weights, moments)
+            ),
+            lambda _, first=first: first,
+            None,
+        )
+    q, lam, code, steps = out
+
+    ok = (code == SUCCESS) & frame_ok
+    m_diff = jnp.where(visible[..., None], markers_diff, 0.0)
+    x = jnp.concatenate([jnp.where(ok[:, None, None], q, 0.0).reshape(F, -1), jnp.where(ok[:, None], lam, 0.0)], axis=-1)
+    x = jax.vmap(lambda xf, mf, wf, okf: implicit_solution(_kkt_G, xf, (differentiable, mf, wf), okf))(x, m_diff, weights, ok)
+    q = jnp.where(ok[:, None, None], x[:, : 12 * model.n_segments].reshape(q.shape), q)
+    model = differentiable
+    phi = jax.vmap(lambda qq: _frame_constraints(model, qq))(q)
+    cres = jnp.max(jnp.abs(phi), axis=-1)
+    mres = jnp.linalg.norm(m_diff - jax.vmap(lambda qq: _frame_markers(model, qq))(q), axis=-1)
+    code = jnp.where(frame_ok, code, TOO_FEW_MARKERS)
+    q = jnp.where(frame_ok[:, None, None], q, jnp.nan)
+    cres = jnp.where(frame_ok, cres, jnp.nan)
+    mres = jnp.where(frame_ok[:, None] & visible, mres, jnp.nan)
+    return Solution(
+        q=q,
+        converged=code == SUCCESS,
+        result=code.astype(jnp.int32),
+        steps=steps.astype(jnp.int32),
+        constraint_residual=cres,
+        marker_residual=mres,
+        multipliers=lam,
+        used_fallback=fallback & frame_ok,
+    )

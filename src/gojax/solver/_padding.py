@@ -1,0 +1,72 @@
+"""The one padding rule: trials of any length and marker set share a few compiled programs.
+
+The frame axis is padded to :func:`frame_bucket` lengths (at most 1/8 waste) and every
+segment's markers to a fixed number of slots (:func:`padded_model`). Padding frames and
+slots are missing markers (NaN, weight 0): they change no result and are cut off again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+
+from ..model._model import Model
+
+__all__ = ["frame_bucket", "padded_model", "pad_markers"]
+
+
+def frame_bucket(n_frames: int, multiple: int = 1) -> int:
+    """The padded length of a frame axis of ``n_frames``: the smallest ``k 2^e >= n_frames``
+    with ``k`` in 8..15 (at most 1/8 padding; 8 lengths per doubling), rounded up to a
+    multiple of ``multiple`` (the device count)."""
+    n = max(int(n_frames), 1)
+    step = 1 << max(0, n.bit_length() - 4)  # 2^e with n / 2^e in [8, 16)
+    padded = -(-n // step) * step
+    return -(-padded // multiple) * multiple
+
+
+def padded_model(model: Model, slots: int = 8) -> tuple[Model, np.ndarray]:
+    """A copy of ``model`` with every segment's markers padded to ``slots`` (a multiple of 4
+    at least as large as its largest segment's count) and generic labels (``"foot0"``...),
+    plus ``index [S * slots]``: the original marker of each slot, or -1.
+
+    Models of different subjects, marker sets and trials then have the same static
+    structure (same joint model and side), so that one compiled solver serves them all.
+    """
+    seg = np.asarray(model.marker_segment, int)
+    need = max(int(np.max(np.bincount(seg, minlength=model.n_segments))), 1)
+    slots = max(int(slots), 4 * int(np.ceil(need / 4)))
+    index = np.full(model.n_segments * slots, -1, int)
+    for s in range(model.n_segments):
+        idx = np.flatnonzero(seg == s)
+        index[s * slots : s * slots + idx.size] = idx
+    have = index >= 0
+    coords = np.zeros((index.size, 3))
+    coords[have] = np.asarray(model.marker_coords)[index[have]]
+    weights = np.zeros(index.size)
+    weights[have] = np.asarray(model.marker_weights)[index[have]]
+    labels = tuple(f"{model.segment_names[k // slots]}{k % slots}" for k in range(index.size))
+    padded = dataclasses.replace(
+        model,
+        marker_labels=labels,
+        marker_segment=tuple(k // slots for k in range(index.size)),
+        marker_coords=jnp.asarray(coords),
+        marker_weights=jnp.asarray(weights),
+    )
+    return padded, index
+
+
+def pad_markers(markers: np.ndarray, index: np.ndarray | None, n_frames: int) -> np.ndarray:
+    """``markers [F, M, 3]`` laid out as ``[n_frames, slots, 3]`` by ``index`` (or kept in
+    their order when None), NaN elsewhere."""
+    F = markers.shape[0]
+    width = markers.shape[1] if index is None else index.size
+    out = np.full((n_frames, width, 3), np.nan)
+    if index is None:
+        out[:F] = markers
+    else:
+        have = index >= 0
+        out[:F, have] = markers[:, index[have]]
+    return out

@@ -1,0 +1,142 @@
+"""Settings of :func:`gojax.solve`: a :class:`Solver` with one settings object per method.
+
+In the manner of optimistix, a method is an object whose fields are its strategy
+(tolerances, step limits, how frames are batched); the :class:`Solver` says which method
+runs first, which ones re-solve the frames it did not converge on, whether a parallel
+mechanism starts from a spherical-joint solution and how trials are padded to share
+compiled programs. Every field is static: changing one compiles a new program.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+
+from .._errors import InputError
+
+__all__ = ["Solver", "RigidSQP", "KKTNewton", "AugmentedLagrangian", "Padding", "BATCHINGS"]
+
+#: How the per-frame methods (KKT-Newton, augmented Lagrangian) go over the frames.
+BATCHINGS = ("vmap", "map", "scan")
+
+
+def _check_batching(b):
+    if b not in BATCHINGS:
+        raise InputError(f"unknown batching {b!r}; choose one of {BATCHINGS}")
+
+
+class RigidSQP(eqx.Module):
+    """Gauss-Newton sequential quadratic programming on the rigid-segment manifold.
+
+    Each segment moves rigidly (a rotation about its marker centroid and a translation),
+    so only the joint constraints enter the linear algebra; all frames step in lock-step
+    with a block-structured, frame-vectorised Cholesky solve. The fastest method.
+
+    Attributes:
+        step_tol: a frame stops when its last step moved no segment by more than this
+            (metres and radians); it converged if then ``max |Phi| <= constraint_tol``.
+        max_steps: iterations.
+        max_step: the longest step: a segment rotates by at most this (rad) and moves by
+            at most this (m) per iteration.
+        chunk_frames: longer trials are solved this many frames at a time (the fastest
+            size on a CPU; None: all at once).
+    """
+
+    step_tol: float = eqx.field(static=True, default=1e-7)
+    max_steps: int = eqx.field(static=True, default=30)
+    max_step: float = eqx.field(static=True, default=0.05)
+    chunk_frames: int | None = eqx.field(static=True, default=1024)
+
+
+class KKTNewton(eqx.Module):
+    """Newton's method on each frame's KKT conditions ``[grad f + K^T lambda; Phi] = 0``
+    (Dumas's scheme), by :func:`optimistix.root_find` with :class:`optimistix.Newton`.
+
+    Attributes:
+        stationarity_tol: absolute tolerance of the KKT residual.
+        max_steps: Newton steps.
+        batching: "vmap" (frames in lock-step), "map" (``lax.map``, ``map_batch_size`` at a
+            time) or "scan" (each frame warm-started from the previous solution).
+        map_batch_size: frames per chunk with ``batching="map"`` (None: one at a time).
+    """
+
+    stationarity_tol: float = eqx.field(static=True, default=1e-12)
+    max_steps: int = eqx.field(static=True, default=50)
+    batching: str = eqx.field(static=True, default="map")
+    map_batch_size: int | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        _check_batching(self.batching)
+
+
+class AugmentedLagrangian(eqx.Module):
+    """Augmented Lagrangian on each frame: multiplier updates ``lambda <- lambda + mu Phi``
+    (``mu`` growing) around :func:`optimistix.least_squares` with
+    :class:`optimistix.GaussNewton`. Survives redundant constraints (a singular KKT matrix).
+
+    Attributes:
+        outer_steps: multiplier updates; inner_steps: Gauss-Newton steps per subproblem.
+        penalty, penalty_growth, penalty_max: the penalty ``mu`` schedule.
+        rtol, atol: Gauss-Newton tolerances of each subproblem (optimistix's Cauchy criterion).
+        batching, map_batch_size: as for :class:`KKTNewton`.
+    """
+
+    outer_steps: int = eqx.field(static=True, default=30)
+    inner_steps: int = eqx.field(static=True, default=50)
+    penalty: float = eqx.field(static=True, default=1e6)
+    penalty_growth: float = eqx.field(static=True, default=10.0)
+    penalty_max: float = eqx.field(static=True, default=1e10)
+    rtol: float = eqx.field(static=True, default=1e-8)
+    atol: float = eqx.field(static=True, default=1e-12)
+    batching: str = eqx.field(static=True, default="map")
+    map_batch_size: int | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        _check_batching(self.batching)
+
+
+class Padding(eqx.Module):
+    """How :func:`gojax.solve` pads a trial so that trials share compiled programs.
+
+    Attributes:
+        frames: pad the frame axis to :func:`gojax.solver.frame_bucket` lengths (at most 1/8
+            more frames, 8 lengths per doubling); the padding frames are missing markers,
+            reported nowhere (they are cut off again).
+        marker_slots: pad every segment's markers to this many slots (a multiple of 4 at
+            least as large as the largest segment's count; 0: no marker padding), so that
+            models of different marker sets share one program per joint model.
+    """
+
+    frames: bool = eqx.field(static=True, default=True)
+    marker_slots: int = eqx.field(static=True, default=8)
+
+
+class Solver(eqx.Module):
+    """How :func:`gojax.solve` solves: the one settings object of every solve.
+
+    Attributes:
+        method: the method run on every frame (default :class:`RigidSQP`).
+        fallback: methods that re-solve, in turn, the frames that the previous ones did not
+            converge on (default KKT-Newton, then the augmented Lagrangian; ``()``: none).
+            Outside ``jax.jit`` they are compiled and run only when some frame needs them.
+        constraint_tol: a frame converged when ``max |Phi| <=`` this (mixed units: m, m^2,
+            unitless; see ``Model.constraint_names``).
+        staged: "auto" (default): a model with a parallel mechanism (P) is first solved
+            with spherical knee and ankle, and that solution starts the final solve, so
+            that no frame lands on a wrong assembly branch; "always" or "never".
+        padding: :class:`Padding` of the trial (outside ``jax.jit`` only).
+    """
+
+    method: RigidSQP | KKTNewton | AugmentedLagrangian = RigidSQP()
+    fallback: tuple[KKTNewton | AugmentedLagrangian, ...] = (KKTNewton(), AugmentedLagrangian())
+    constraint_tol: float = eqx.field(static=True, default=1e-10)
+    staged: str = eqx.field(static=True, default="auto")
+    padding: Padding = Padding()
+
+    def __check_init__(self):
+        if not isinstance(self.method, (RigidSQP, KKTNewton, AugmentedLagrangian)):
+            raise InputError(f"Solver.method must be gj.RigidSQP(), gj.KKTNewton() or gj.AugmentedLagrangian(), got {self.method!r}")
+        for f in self.fallback:
+            if not isinstance(f, (KKTNewton, AugmentedLagrangian)):
+                raise InputError(f"Solver.fallback holds per-frame methods (gj.KKTNewton(), gj.AugmentedLagrangian()), got {f!r}")
+        if self.staged not in ("auto", "always", "never"):
+            raise InputError(f"Solver.staged must be 'auto', 'always' or 'never', got {self.staged!r}")

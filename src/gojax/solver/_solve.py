@@ -1,0 +1,243 @@
+""":func:`solve`: the one entry point of multibody kinematics optimisation.
+
+``gj.solve(model, trial)`` gives the best answer gojax knows, for every model and input:
+
+1. the trial's markers in the model's order; model markers that the trial lacks are
+   missing in every frame (and a warning names them);
+2. for a model with a parallel mechanism, a first solve with spherical knee and ankle
+   whose solution starts the final one (:attr:`Solver.staged`), so that no frame lands
+   on a wrong assembly branch;
+3. the trial padded (:mod:`gojax.solver._padding`) so that trials of any length and marker
+   set share one compiled program per joint model;
+4. the fast method on every frame and, outside ``jax.jit``, the fallback methods compiled
+   and run only on the frames that need them (inside ``jax.jit``, under ``lax.cond``);
+5. a :class:`Solution` with per-frame result codes and its :class:`Timing`.
+
+The same function solves a list of trials (one model, or one per trial): the frames of
+every trial of one model go along one padded frame axis, sharded over ``devices``.
+``q`` is differentiable (forward and reverse mode) in the model's constants and the
+markers by implicit differentiation, whichever path ran.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from jaxtyping import Array, Float
+
+from .._config import float64
+from .._errors import InputError
+from ..model._joint_models import spherical_version
+from ..model._model import Model
+from ._core import solve_arrays
+from ._markers import as_marker_array
+from ._padding import frame_bucket, pad_markers, padded_model
+from ._results import SUCCESS, TOO_FEW_MARKERS, Solution, Timing
+from ._settings import Solver
+
+__all__ = ["solve", "frame_sharding"]
+
+_COMPILE_EVENTS = (
+    "/jax/core/compile/jaxpr_trace_duration",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    "/jax/core/compile/backend_compile_duration",
+)
+_compile_clock = threading.local()
+_listening = False
+
+
+def _listen_for_compilation():
+    global _listening
+    if _listening:
+        return
+    from jax import monitoring
+
+    def on_event(event, duration, **_):
+        if event in _COMPILE_EVENTS:
+            _compile_clock.seconds = getattr(_compile_clock, "seconds", 0.0) + float(duration)
+
+    monitoring.register_event_duration_secs_listener(on_event)
+    _listening = True
+
+
+def frame_sharding(devices=None) -> NamedSharding:
+    """Sharding of an array's leading (frame) axis over ``devices`` (default: all)."""
+    devices = list(jax.devices() if devices is None else devices)
+    return NamedSharding(Mesh(np.asarray(devices), ("frames",)), PartitionSpec("frames"))
+
+
+def _traced(*trees) -> bool:
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(trees))
+
+
+def _staged(model: Model, solver: Solver) -> bool:
+    if solver.staged == "auto":
+        return any(j.kind == "P" for j in model.joints)
+    return solver.staged == "always"
+
+
+def _concrete(model: Model, solver: Solver, markers: np.ndarray, q_init, sharding) -> tuple[Solution, int]:
+    """Padded, staged solve of concrete arrays; the fallback where needed. Returns the
+    solution of the padded problem (cut back by the caller) and the fallback frame count."""
+    main = dataclasses.replace(solver, fallback=())
+    put = (lambda a: jax.device_put(jnp.asarray(a), sharding)) if sharding is not None else jnp.asarray
+    m = put(markers)
+    if _staged(model, solver):
+        first, _ = _with_fallback(spherical_version(model), solver, main, m, q_init)
+        q_init = jnp.where(first.converged[:, None, None], first.q, jnp.nan) if q_init is None else q_init
+    return _with_fallback(model, solver, main, m, q_init)
+
+
+def _with_fallback(model, solver: Solver, main: Solver, m, q_init) -> tuple[Solution, int]:
+    sol = solve_arrays(model, main, m, q_init)
+    res = np.asarray(sol.result)
+    need = np.flatnonzero((res != SUCCESS) & (res != TOO_FEW_MARKERS))
+    if need.size == 0 or not solver.fallback:
+        return sol, 0
+    # the frames that need it, padded to a bucket length (at least 8) by repeating one
+    pad = np.concatenate([need, np.full(max(8, frame_bucket(need.size)) - need.size, need[0])])
+    rest = dataclasses.replace(solver, method=solver.fallback[0], fallback=solver.fallback[1:])
+    slow = solve_arrays(model, rest, m[pad], None if q_init is None else q_init[pad])
+    k, idx = need.size, jnp.asarray(need)
+
+    def put(a, b):
+        return a.at[idx].set(b[:k])
+
+    merged = Solution(
+        q=put(sol.q, slow.q),
+        converged=put(sol.converged, slow.converged),
+        result=put(sol.result, slow.result),
+        steps=put(sol.steps, sol.steps[idx] + slow.steps[:k]),
+        constraint_residual=put(sol.constraint_residual, slow.constraint_residual),
+        marker_residual=put(sol.marker_residual, slow.marker_residual),
+        multipliers=put(sol.multipliers, slow.multipliers),
+        used_fallback=sol.used_fallback.at[idx].set(True),
+    )
+    return merged, int(k)
+
+
+def _cut(sol: Solution, a: int, b: int, order: np.ndarray | None) -> Solution:
+    sol = jax.tree_util.tree_map(lambda x: x[a:b], sol)
+    if order is not None:
+        sol = dataclasses.replace(sol, marker_residual=sol.marker_residual[:, order])
+    return sol
+
+
+@float64
+def solve(
+    model: Model | Sequence[Model],
+    trial,
+    solver: Solver | None = None,
+    *,
+    q_init: Float[Array, "F S 12"] | None = None,
+    devices=None,
+) -> Solution | list[Solution]:
+    """Solve the multibody kinematics optimisation of every frame of a trial (or of many).
+
+    Args:
+        model: the kinematic model (or, with a list of trials, one model per trial).
+        trial: a :class:`~gojax.Trial` (markers matched to the model by label), a marker
+            array ``[F, M, 3]`` in metres in the model's marker order (NaN where a marker is
+            missing), or a list of these.
+        solver: a :class:`~gojax.Solver` (default ``gj.Solver()``).
+        q_init: optional ``[F, S, 12]`` initial guess (frames with NaN use the marker-based
+            guess; it replaces the spherical first stage). One trial only.
+        devices: with a list of trials, the devices to shard the frames over (default:
+            :func:`jax.devices`).
+
+    Returns:
+        A :class:`Solution` (a list of them for a list of trials); check ``converged`` or
+        ``result`` per frame, and ``timing``.
+
+    Raises:
+        InputError: markers of the wrong shape or units, a wrong ``q_init``.
+    """
+    solver = Solver() if solver is None else solver
+    if not isinstance(solver, Solver):
+        raise InputError(f"solver must be a gj.Solver, got {type(solver).__name__}")
+    if isinstance(trial, (list, tuple)):
+        if q_init is not None:
+            raise InputError("q_init is for one trial; solve the trials one by one to start each from a guess")
+        return _solve_many(model, list(trial), solver, devices)
+    if not isinstance(model, Model):
+        raise InputError(f"model must be a gj.Model for one trial, got {type(model).__name__}")
+    markers = as_marker_array(trial, model)
+    F = markers.shape[0]
+    if q_init is not None:
+        q_init = jnp.asarray(q_init, dtype=float)
+        if q_init.shape != (F, model.n_segments, 12):
+            raise InputError(f"q_init must have shape {(F, model.n_segments, 12)}, got {q_init.shape}")
+    if _traced(model, markers, q_init):
+        # inside jit/grad/vmap: one program, fallbacks under lax.cond, no padding
+        q0 = q_init
+        if q0 is None and _staged(model, solver):
+            first = solve_arrays(spherical_version(model), solver, markers, None)
+            q0 = jnp.where(first.converged[:, None, None], first.q, jnp.nan)
+        return solve_arrays(model, solver, jnp.asarray(markers), q0)
+    return _solve_many([model], [markers], solver, devices, q_inits=[q_init])[0]
+
+
+def _solve_many(models, trials: list, solver: Solver, devices, q_inits=None) -> list[Solution]:
+    if not trials:
+        return []
+    model_list = [models] * len(trials) if isinstance(models, Model) else list(models)
+    if len(model_list) != len(trials):
+        raise InputError(f"{len(model_list)} models for {len(trials)} trials")
+    markers = [np.asarray(as_marker_array(t, m), float) for t, m in zip(trials, model_list)]
+    q_inits = q_inits or [None] * len(trials)
+    groups: list[tuple[Model, list[int]]] = []
+    for k, m in enumerate(model_list):
+        for rep, members in groups:
+            if q_inits[k] is None and _same_model(m, rep):
+                members.append(k)
+                break
+        else:
+            groups.append((m, [k]))
+    sharding = frame_sharding(devices) if (devices is not None or len(jax.devices()) > 1) else None
+    n_dev = 1 if sharding is None else sharding.mesh.size
+    out: list[Solution | None] = [None] * len(trials)
+    _listen_for_compilation()
+    for model, members in groups:
+        t0 = time.perf_counter()
+        _compile_clock.seconds = 0.0
+        index = order = None
+        solve_model = model
+        if solver.padding.marker_slots:
+            solve_model, index = padded_model(model, solver.padding.marker_slots)
+            order = np.argsort(np.where(index >= 0, index, np.iinfo(int).max))[: model.n_markers]
+        counts = [markers[k].shape[0] for k in members]
+        total = sum(counts)
+        n = frame_bucket(total, n_dev) if solver.padding.frames else -(-total // n_dev) * n_dev
+        m_all = pad_markers(np.concatenate([markers[k] for k in members]), index, n)
+        q0 = q_inits[members[0]]
+        if q0 is not None:
+            q0 = jnp.concatenate([q0, jnp.full((n - total,) + q0.shape[1:], jnp.nan)])
+        sol, n_fallback = _concrete(solve_model, solver, m_all, q0, sharding)
+        jax.block_until_ready(sol.q)
+        timing = Timing(
+            seconds=time.perf_counter() - t0,
+            compile_seconds=getattr(_compile_clock, "seconds", 0.0),
+            staged=_staged(model, solver) and q0 is None,
+            fallback_frames=n_fallback,
+        )
+        bounds = np.cumsum([0] + counts)
+        for j, k in enumerate(members):
+            out[k] = dataclasses.replace(_cut(sol, bounds[j], bounds[j + 1], order), timing=timing)
+    return out
+
+
+def _same_model(a: Model, b: Model) -> bool:
+    if a is b:
+        return True
+    try:
+        return bool(eqx.tree_equal(a, b))
+    except (TypeError, ValueError):  # different structures or shapes
+        return False

@@ -1,0 +1,483 @@
+"""The fast path of :func:`gojax.solve`: Gauss-Newton SQP on the rigid-segment manifold.
+
+The problem is the one of :mod:`gojax.solver` — per frame, minimise
+``f(Q) = 1/2 sum_j w_j |m_j - N(n_j) Q_seg(j)|^2`` subject to the rigid-body and the joint
+constraints ``Phi(Q) = 0`` — but solved with its structure in view:
+
+* **Rigid-body constraints are kept exactly.** Every step moves each segment rigidly:
+  a rotation ``omega`` about the centroid ``c_s`` of its visible markers and a
+  translation ``delta`` of that centroid, ``xi_s = (omega, delta)`` (rad, m). The six
+  rigid-body constraints of a segment then hold at every iterate (to rounding), so only
+  the joint constraints ``Phi_J`` (13 for PPS, not 37) enter the linear algebra.
+* **The marker Hessian is constant and block-diagonal.** In these coordinates the
+  Gauss-Newton Hessian of ``f`` is, per segment, ``diag(I_c, W I_3)``: the weighted
+  inertia tensor of the markers about ``c_s`` and their total weight. Both come from
+  per-frame marker moments computed once before the loop (``W``, the mean natural
+  coordinates, and two 3x3 second moments), so no marker is touched inside the loop.
+* **One constrained Gauss-Newton step per iteration, all frames in lock-step.** The
+  quadratic programme ``min 1/2 xi^T H xi + g^T xi  s.t.  Phi_J + J xi = 0`` is solved
+  by its Schur complement ``(J H^-1 J^T) lambda = Phi_J - J H^-1 g``, a small
+  symmetric positive-definite system per frame (factored by an unrolled Cholesky that
+  vectorises across frames). ``J`` comes from autodiff of each group of joint-constraint
+  primitives with respect to the natural coordinates of the segments it touches, then
+  the chain rule to their motions. Every built-in primitive is a polynomial of degree 1
+  or 2 in ``Q`` (:attr:`~gojax.JointConstraint.degree`), so its Jacobian is ``J0 + H0 Q``
+  with ``J0`` and the constant Hessian ``H0`` taken by autodiff once per solve; a new
+  primitive that declares no degree is differentiated (reverse mode) at every iterate.
+  Either way a new mechanism needs no derivative written by hand.
+* **No per-frame while loop.** All frames take the same iteration; the loop stops when
+  every frame has converged (or ``max_steps``); a converged frame is frozen.
+
+Gauss-Newton SQP drops the curvature of the constraints weighted by their multipliers,
+so it converges linearly near the solution (a factor of about 50-100 per step on gait
+data) instead of quadratically; six or seven steps reach ``|Phi| ~ 1e-15`` and steps
+below 1e-8. It converges to the same point as Newton on the KKT conditions
+(``tests/test_sqp.py`` checks this to 1e-9 on every joint model).
+
+Why this is written here rather than with optimistix: optimistix solves one problem per
+call with its own ``while_loop``; vmapped over frames, every frame waits in lock-step
+anyway, and a generic dense linear solve of the 85 x 85 KKT matrix per frame is what
+made that path take 0.6 s per 1000 frames. Optimistix has no equality-constrained
+least-squares solver whose linear algebra could be told this block structure. The
+optimistix KKT-Newton and augmented-Lagrangian solvers stay as the fallback for the
+frames this path does not converge on (redundant constraints, bad starts).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ..geometry import _frames as frames
+
+from ..geometry import _natural as natural
+from ..model._model import Model, _frame_constraints, _frame_markers
+from ._moments import MarkerMoments, marker_moments
+
+__all__ = ["solve_sqp", "project_to_rigid", "full_multipliers", "joint_jacobian", "marker_gradient_hessian"]
+
+#: Largest number of joint equations for which the Schur system is factored by the
+#: unrolled (frame-vectorised) Cholesky; above it LAPACK's batched solve is used.
+UNROLLED_CHOLESKY_MAX = 24
+
+
+# --------------------------------------------------------------------------- small vector algebra
+
+
+def _rotate(omega, x):
+    """``exp([omega]x) x`` by Rodrigues' formula (series near zero)."""
+    th2 = jnp.sum(omega**2, axis=-1, keepdims=True)
+    small = th2 < 1e-12
+    safe = jnp.where(small, 1.0, th2)
+    th = jnp.sqrt(safe)
+    a = jnp.where(small, 1.0 - th2 / 6.0, jnp.sin(th) / th)
+    b = jnp.where(small, 0.5 - th2 / 24.0, (1.0 - jnp.cos(th)) / safe)
+    ox = natural.cross(omega, x)
+    return x + a * ox + b * natural.cross(omega, ox)
+
+
+def _basis(q):
+    u, rP, rD, w = natural.split(q)
+    return u, rP - rD, w
+
+
+def _centroid(q, n_bar):
+    u, v, w = _basis(q)
+    return q[..., 3:6] + n_bar[..., 0:1] * u + n_bar[..., 1:2] * v + n_bar[..., 2:3] * w
+
+
+def _move(q, xi, c):
+    """Rigid motion of segments ``q`` by ``xi = (omega, delta)``: rotation about ``c``
+    then translation by ``delta`` (exact on the manifold)."""
+    u, rP, rD, w = natural.split(q)
+    om, d = xi[..., :3], xi[..., 3:]
+    return natural.assemble(_rotate(om, u), c + d + _rotate(om, rP - c), c + d + _rotate(om, rD - c), _rotate(om, w))
+
+
+def _inverse_sym3(A):
+    a, b, c = A[..., 0, 0], A[..., 0, 1], A[..., 0, 2]
+    d, e, f = A[..., 1, 1], A[..., 1, 2], A[..., 2, 2]
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    adj = jnp.stack([jnp.stack([c00, c01, c02], -1), jnp.stack([c01, c11, c12], -1), jnp.stack([c02, c12, c22], -1)], -2)
+    return adj / det[..., None, None]
+
+
+def _spd_solve(A: Float[Array, "*b n n"], b: Float[Array, "*b n"]) -> Float[Array, "*b n"]:
+    """Solve SPD systems batched over leading axes. Small systems use a Cholesky unrolled
+    over the matrix entries, so that every operation runs across all frames at once (LAPACK's
+    batched solve loops over frames one small matrix at a time, about 3x slower here).
+    A matrix that is not positive definite gives NaN (reported as a non-finite frame)."""
+    n = A.shape[-1]
+    if n == 0:
+        return b
+    if n > UNROLLED_CHOLESKY_MAX:
+        return jnp.linalg.solve(A, b[..., None])[..., 0]
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        s = A[..., j, j]
+        for k in range(j):
+            s = s - L[j][k] ** 2
+        d = jnp.sqrt(jnp.where(s > 0, s, jnp.nan))
+        L[j][j] = d
+        for i in range(j + 1, n):
+            s = A[..., i, j]
+            for k in range(j):
+                s = s - L[i][k] * L[j][k]
+            L[i][j] = s / d
+    y = []
+    for i in range(n):
+        s = b[..., i]
+        for k in range(i):
+            s = s - L[i][k] * y[k]
+        y.append(s / L[i][i])
+    x = [None] * n
+    for i in reversed(range(n)):
+        s = y[i]
+        for k in range(i + 1, n):
+            s = s - L[k][i] * x[k]
+        x[i] = s / L[i][i]
+    return jnp.stack(x, axis=-1)
+
+
+# --------------------------------------------------------------------------- joint constraints in motion coordinates
+
+
+def _primitive_groups(model: Model):
+    """Joint-constraint primitives grouped by class and static fields (segment indices),
+    each group's array constants stacked along a new leading axis, so that one vmapped
+    call evaluates the group (fewer operations to trace and compile than one call per
+    primitive). Returns ``[(stacked, static, touched segments, rows, degree)]`` where
+    ``rows`` are the positions of the group's equations in the model's joint-equation order
+    and ``degree`` is the primitives' polynomial degree (:class:`~gojax.JointConstraint`)."""
+    groups: dict = {}
+    row = 0
+    for j in model.joints:
+        for prim in j.constraints:
+            arrays, static = eqx.partition(prim, eqx.is_array)
+            key = (type(prim), jax.tree_util.tree_structure(arrays), jax.tree_util.tree_structure(static), _static_key(static))
+            g = groups.setdefault(key, {"arrays": [], "static": static, "rows": [], "prim": prim})
+            g["arrays"].append(arrays)
+            g["rows"].append(np.arange(row, row + prim.n_equations))
+            row += prim.n_equations
+    out = []
+    for g in groups.values():
+        stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *g["arrays"])
+        degree = getattr(type(g["prim"]), "degree", None)
+        out.append((stacked, g["static"], _touched(g["prim"], model.n_segments), np.stack(g["rows"]), degree))
+    return out, row
+
+
+def _static_key(static) -> str:
+    return repr(jax.tree_util.tree_leaves(static)) + repr(jax.tree_util.tree_structure(static))
+
+
+def _touched(primitive, n_segments: int) -> tuple[int, ...]:
+    try:
+        segs = tuple(sorted(set(int(s) for s in primitive.segments)))
+    except NotImplementedError:
+        segs = tuple(range(n_segments))
+    return segs
+
+
+def _gradient_to_motion(G, qs, cs):
+    """Chain rule from a gradient ``G [..., 12]`` with respect to one segment's natural
+    coordinates ``(u, rP, rD, w)`` to its motion ``xi = (omega, delta)`` about ``cs``:
+    ``d/d omega = u x G_u + (rP - c) x G_rP + (rD - c) x G_rD + w x G_w`` and
+    ``d/d delta = G_rP + G_rD``."""
+    u, rP, rD, w = natural.split(qs)
+    gu, gP, gD, gw = G[..., 0:3], G[..., 3:6], G[..., 6:9], G[..., 9:12]
+    omega = natural.cross(u, gu) + natural.cross(rP - cs, gP) + natural.cross(rD - cs, gD) + natural.cross(w, gw)
+    return jnp.concatenate([omega, gP + gD], axis=-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class _JointGroup:
+    """One group of joint-constraint primitives (:func:`_primitive_groups`), ready for the
+    solver loop: its residual function of the touched segments' coordinates and, for
+    primitives of degree 1 or 2, the constants ``phi0 = Phi(0)``, ``J0 = dPhi/dx (0)`` ``[k, 12 t]`` and
+    ``H0 = d2Phi/dx2`` ``[k, 12 t, 12 t]`` (degree 2 only; autodiff, once), so that the
+    Jacobian at ``x`` is ``J0 + H0 x`` exactly (``x``: the touched segments' natural coordinates, flattened)."""
+
+    stacked: object  # the primitives' array fields, stacked
+    static: object  # their static fields (segment indices)
+    segments: tuple[int, ...]
+    rows: np.ndarray
+    n_segments: int
+    phi0: Array | None = None
+    J0: Array | None = None
+    H0: Array | None = None
+
+    def residuals(self, x: Float[Array, " n"], q: Float[Array, "S 12"]) -> Float[Array, " k"]:
+        """The group's residuals with the touched segments' coordinates ``x`` [12 t] and
+        the other segments' from ``q`` (which quadratic primitives do not read)."""
+        t = len(self.segments)
+        qt = x.reshape(t, 12)
+        qq = jnp.stack([qt[self.segments.index(s)] if s in self.segments else q[s] for s in range(self.n_segments)])
+        return jax.vmap(lambda a: eqx.combine(a, self.static)(qq))(self.stacked).reshape(-1)
+
+
+def _joint_groups(model: Model) -> list[_JointGroup]:
+    groups, _ = _primitive_groups(model)
+    out = []
+    S = model.n_segments
+    for stacked, static, segs, rows, degree in groups:
+        g = _JointGroup(stacked, static, segs, rows.reshape(-1), S)
+        if degree in (1, 2):
+            x0, q0 = jnp.zeros(12 * len(segs)), jnp.zeros((S, 12))
+            g = dataclasses.replace(g, phi0=g.residuals(x0, q0), J0=jax.jacrev(g.residuals)(x0, q0),
+                                    H0=jax.hessian(g.residuals)(x0, q0) if degree == 2 else None)
+        out.append(g)
+    return out
+
+
+def _group_jacobians(model: Model, q: Float[Array, "F S 12"], c: Float[Array, "F S 3"], groups=None):
+    """Per group of primitives (:func:`_joint_groups`, made from ``model`` unless given):
+    residuals ``[F, k]``, Jacobian ``[F, k, t, 6]`` with respect to the motions of the ``t``
+    segments the group touches, those segments, and the rows of the group's equations in
+    the model's order. Groups of degree 1 or 2 use their constant derivatives (``J0`` or
+    ``J0 + H0 x``); the others reverse-mode autodiff at ``q``."""
+    F = q.shape[0]
+    out = []
+    for g in _joint_groups(model) if groups is None else groups:
+        idx = np.asarray(g.segments)
+        x = q[:, idx].reshape(F, -1)
+        if g.H0 is not None:
+            # Phi(x) = Phi(0) + J0 x + x^T H0 x / 2 exactly; with G = J0 + H0 x that is
+            # Phi(0) + (J0 x + G x) / 2 (rounding ~1e-16 |x|^2, far below the tolerances)
+            G = g.J0 + jnp.einsum("kab,fb->fka", g.H0, x)
+            phi = g.phi0 + 0.5 * (x @ g.J0.T + jnp.einsum("fka,fa->fk", G, x))
+        elif g.J0 is not None:  # linear: Phi(x) = Phi(0) + J0 x
+            G = jnp.broadcast_to(g.J0, (F,) + g.J0.shape)
+            phi = g.phi0 + x @ g.J0.T
+        else:
+            fixed = jax.lax.stop_gradient(q)
+            phi = jax.vmap(g.residuals)(x, fixed)
+            G = jax.vmap(jax.jacrev(g.residuals))(x, fixed)
+        G = G.reshape(F, G.shape[1], len(idx), 12)
+        J = _gradient_to_motion(G, q[:, None, idx], c[:, None, idx])  # [F, k, t, 6]
+        out.append((phi, J, g.segments, g.rows))
+    return out
+
+
+def joint_jacobian(model: Model, q: Float[Array, "F S 12"], c: Float[Array, "F S 3"]):
+    """Joint-constraint residuals ``[F, Cj]`` and their Jacobian ``[F, Cj, S, 6]`` with
+    respect to the segment motions ``xi`` about the centroids ``c`` (model order):
+    reverse-mode autodiff of each group of primitives with respect to the natural
+    coordinates of the segments it touches, then :func:`_gradient_to_motion`."""
+    F, S = q.shape[:2]
+    groups = _group_jacobians(model, q, c)
+    if not groups:
+        return jnp.zeros((F, 0), q.dtype), jnp.zeros((F, 0, S, 6), q.dtype)
+    phis, jacs, order = [], [], []
+    for phi, J, segs, rows in groups:
+        phis.append(phi)
+        jacs.append(jnp.zeros((F, phi.shape[1], S, 6), q.dtype).at[:, :, np.asarray(segs)].set(J))
+        order.append(rows)
+    inverse = np.argsort(np.concatenate(order))
+    return jnp.concatenate(phis, axis=1)[:, inverse], jnp.concatenate(jacs, axis=1)[:, inverse]
+
+
+def marker_gradient_hessian(q: Float[Array, "F S 12"], mom: MarkerMoments):
+    """Gradient ``g [F, S, 6]`` of the marker objective with respect to the segment
+    motions ``xi = (omega, delta)`` about the marker centroids ``c [F, S, 3]``, and its
+    Gauss-Newton Hessian, block-diagonal per segment: ``diag(I_c, W I_3)`` with the
+    weighted inertia tensor ``I_c [F, S, 3, 3]`` of the markers about ``c``.
+
+    ``g_delta = W (c - m_bar)`` and ``g_omega = -sum_j b_j x P_j`` (``b_j``: u, v, w),
+    from the moments alone. Returns ``(g, I_c, W, c)``.
+    """
+    W = mom.weight
+    c = _centroid(q, mom.mean_coords)
+    u, v, w = _basis(q)
+    basis = jnp.stack([u, v, w], axis=-2)  # [F, S, j, 3]: rows u, v, w
+    g_d = W[..., None] * (c - mom.measured_mean)
+    g_w = -jnp.sum(natural.cross(basis, mom.cross_moment), axis=-2)
+    T = jnp.einsum("fsji,fsjk,fskl->fsil", basis, mom.coords_moment, basis)  # sum w d d^T
+    inertia = jnp.trace(T, axis1=-2, axis2=-1)[..., None, None] * jnp.eye(3, dtype=q.dtype) - T
+    return jnp.concatenate([g_w, g_d], -1), inertia, W, c
+
+
+def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05, groups=None):
+    """One Gauss-Newton SQP step for every frame: returns the moved ``q``, the step
+    ``xi [F, S, 6]``, the joint residuals before the step (group order) and the joint
+    multipliers (model order).
+
+    The Schur complement ``J H^-1 J^T`` is assembled block by block, each block summing
+    over the segments two groups of equations share, so that no product runs over the
+    segments an equation does not touch. A step that would move a segment by more than
+    ``max_step`` (rad or m) is shortened to that length: a parallel mechanism started a few
+    millimetres off its constraints is otherwise thrown onto another assembly branch in
+    some frames (seen on OpenSim subject01 with PPS)."""
+    F, S = q.shape[:2]
+    g, inertia, W, c = marker_gradient_hessian(q, mom)
+    inertia_inv = _inverse_sym3(inertia)
+    Winv = 1.0 / W
+
+    def h_inv(x, s):  # H_s^-1 x for x [..., 6] of segment s (x batched over frames first)
+        Ii, wi = inertia_inv[:, s], Winv[:, s]
+        extra = x.ndim - 2
+        Ii = Ii.reshape((F,) + (1,) * extra + (3, 3))
+        wi = wi.reshape((F,) + (1,) * (extra + 1))
+        return jnp.concatenate([jnp.sum(Ii * x[..., None, :3], -1), x[..., 3:] * wi], -1)
+
+    Hg = jnp.stack([h_inv(g[:, s], s) for s in range(S)], axis=1)  # [F, S, 6]
+    groups = _group_jacobians(model, q, c, groups)
+    if not groups:
+        xi = -Hg
+        return _move(q, xi, c), xi, jnp.zeros((F, 0), q.dtype), jnp.zeros((F, 0), q.dtype)
+    HJ = [jnp.stack([h_inv(J[:, :, j], s) for j, s in enumerate(segs)], axis=2) for _, J, segs, _ in groups]
+    rhs = jnp.concatenate(
+        [phi - sum(jnp.sum(J[:, :, j] * Hg[:, None, s], -1) for j, s in enumerate(segs)) for phi, J, segs, _ in groups],
+        axis=1,
+    )
+    block_rows = []
+    for a, (pa, Ja, sa, _) in enumerate(groups):
+        row = []
+        for b, (pb, Jb, sb, _) in enumerate(groups):
+            shared = [s for s in sa if s in sb]
+            if shared:
+                row.append(sum(jnp.einsum("fai,fbi->fab", Ja[:, :, sa.index(s)], HJ[b][:, :, sb.index(s)]) for s in shared))
+            else:
+                row.append(jnp.zeros((F, pa.shape[1], pb.shape[1]), q.dtype))
+        block_rows.append(jnp.concatenate(row, axis=2))
+    lam = _spd_solve(jnp.concatenate(block_rows, axis=1), rhs)  # group order
+    offsets = np.cumsum([0] + [p.shape[1] for p, _, _, _ in groups])
+    corr = [jnp.zeros((F, 6), q.dtype) for _ in range(S)]
+    for k, (_, J, segs, _) in enumerate(groups):
+        lk = lam[:, offsets[k] : offsets[k + 1]]
+        for j, s in enumerate(segs):
+            corr[s] = corr[s] + jnp.sum(HJ[k][:, :, j] * lk[..., None], axis=1)
+    xi = -(Hg + jnp.stack(corr, axis=1))
+    xi = xi * jnp.minimum(1.0, max_step / jnp.maximum(jnp.max(jnp.abs(xi), axis=(-1, -2), keepdims=True), 1e-300))
+    inverse = np.argsort(np.concatenate([rows for _, _, _, rows in groups]))
+    phi = jnp.concatenate([p for p, _, _, _ in groups], axis=1)
+    return _move(q, xi, c), xi, phi, lam[:, inverse]
+
+
+def project_to_rigid(model: Model, q: Float[Array, "F S 12"]) -> Float[Array, "F S 12"]:
+    """The rigid segment of the model's shape nearest in orientation to ``q``: ``u``
+    and the ``u``-``v`` plane of ``q`` are kept, ``rP`` is kept, and ``v``, ``w`` and
+    ``rD`` are rebuilt from the model's ``B`` matrix. Exact on an already rigid ``q``."""
+    B = frames.b_matrix(model.length, model.alpha, model.beta, model.gamma, "uv")  # [S, 3, 3]
+    u, v, _ = _basis(q)
+    X = u / jnp.linalg.norm(u, axis=-1, keepdims=True)
+    y = v - jnp.sum(v * X, -1, keepdims=True) * X
+    Y = y / jnp.linalg.norm(y, axis=-1, keepdims=True)
+    Z = natural.cross(X, Y)
+    R = jnp.stack([X, Y, Z], axis=-1)  # columns
+    rot = lambda x: jnp.einsum("fsij,sj->fsi", R, x)  # noqa: E731
+    rP = q[..., 3:6]
+    return natural.assemble(rot(B[:, :, 0]), rP, rP - rot(B[:, :, 1]), rot(B[:, :, 2]))
+
+
+def full_multipliers(model: Model, q, lam_joint, markers, weights) -> Float[Array, "F C"]:
+    """Multipliers of every constraint (rigid-body ones first, as in
+    ``model.constraint_names``), from the joint ones: the rigid multipliers of each
+    segment solve ``K_r K_r^T lam_r = -K_r grad_Q (f + lam_J . Phi_J)`` (least squares
+    on the stationarity of the Lagrangian, exact at a KKT point)."""
+    S = model.n_segments
+
+    def frame(qf, lj, mf, wf):
+        def lag(qq):
+            r = mf - _frame_markers(model, qq)
+            joint = jnp.concatenate([j(qq) for j in model.joints]) if model.joints else jnp.zeros((0,), qq.dtype)
+            return 0.5 * jnp.sum(wf[:, None] * r**2) + jnp.dot(lj, joint)
+
+        gamma = jax.grad(lag)(qf)  # [S, 12]
+        rigid = jax.jacrev(natural.rigid_body_constraints)  # one segment: [6, 12]
+        Kr = jax.vmap(rigid)(qf, model.length, model.alpha, model.beta, model.gamma)  # [S, 6, 12]
+        return Kr, gamma
+
+    Kr, gamma = jax.vmap(frame)(q, lam_joint, markers, weights)
+    A = jnp.einsum("fsaj,fsbj->fsab", Kr, Kr)
+    lam_r = _spd_solve(A, -jnp.einsum("fsaj,fsj->fsa", Kr, gamma))
+    return jnp.concatenate([lam_r.reshape(q.shape[0], 6 * S), lam_joint], axis=-1)
+
+
+def solve_sqp(
+    model: Model,
+    q0: Float[Array, "F S 12"],
+    markers: Float[Array, "F M 3"],
+    weights: Float[Array, "F M"],
+    *,
+    constraint_tol: float,
+    step_tol: float,
+    max_steps: int,
+    chunk_frames: int | None = None,
+    max_step: float = 0.05,
+    moments: MarkerMoments | None = None,
+):
+    """Solve every frame from ``q0`` (projected onto the rigid manifold first).
+
+    With ``chunk_frames``, a trial longer than that is solved ``chunk_frames`` at a time
+    (``lax.map``), so that the working set of each iteration stays in the CPU's caches and
+    the time grows linearly with the number of frames.
+
+    Returns ``(q, multipliers [F, C], code, steps)`` with codes 0 (converged: last step
+    ``<= step_tol`` in m and rad, then every constraint ``<= constraint_tol``),
+    1 (not converged within ``max_steps``), 2 (non-finite). ``weights`` are zero for
+    missing markers; every frame must have at least 3 weighted markers per segment.
+    ``moments``: :func:`~gojax.moments.marker_moments` of ``markers`` and ``weights``, when
+    the caller has them already.
+    """
+    F = q0.shape[0]
+    if chunk_frames is not None and F > chunk_frames:
+        n = -(-F // chunk_frames)
+        pad = n * chunk_frames - F
+
+        def chunks(x):
+            x = jnp.concatenate([x, jnp.broadcast_to(x[-1:], (pad,) + x.shape[1:])]) if pad else x
+            return x.reshape((n, chunk_frames) + x.shape[1:])
+
+        def one(args):
+            q, m, w, mom = args
+            return solve_sqp(model, q, m, w, constraint_tol=constraint_tol, step_tol=step_tol, max_steps=max_steps,
+                             max_step=max_step, moments=mom)
+
+        mom = marker_moments(model, markers, weights) if moments is None else moments
+        out = jax.lax.map(one, (chunks(q0), chunks(markers), chunks(weights), jax.tree_util.tree_map(chunks, mom)))
+        return tuple(x.reshape((n * chunk_frames,) + x.shape[2:])[:F] for x in out)
+
+    from ._results import NONFINITE, NOT_CONVERGED, SUCCESS
+
+    mom = marker_moments(model, markers, weights) if moments is None else moments
+    q = project_to_rigid(model, q0)
+    n_joint = sum(j.n_equations for j in model.joints)
+    groups = _joint_groups(model)  # constant Jacobian parts, once outside the loop
+
+    def cond(state):
+        q, lam, done, nonfinite, steps, k = state
+        return (k < max_steps) & ~jnp.all(done)
+
+    def body(state):
+        q, lam, done, nonfinite, steps, k = state
+        q_new, xi, phi, lam_new = _step(model, q, mom, max_step, groups)
+        finite = jnp.all(jnp.isfinite(q_new), axis=(-1, -2)) & jnp.all(jnp.isfinite(lam_new), axis=-1)
+        # a frame is done once its step is negligible, or once it fails. The step closes
+        # the linearised joints exactly, so the residual left is of the order of the step
+        # squared (1e-14 for a 1e-7 step); it is checked after the loop.
+        small = jnp.max(jnp.abs(xi), axis=(-1, -2)) <= step_tol
+        active = ~done
+        update = active & finite
+        q = jnp.where(update[:, None, None], q_new, q)
+        lam = jnp.where(update[:, None], lam_new, lam)
+        nonfinite = nonfinite | (active & ~finite)
+        steps = steps + active.astype(steps.dtype)
+        done = done | small | ~finite
+        return q, lam, done, nonfinite, steps, k + 1
+
+    init = (q, jnp.zeros((F, n_joint), q.dtype), jnp.zeros(F, bool), jnp.zeros(F, bool), jnp.zeros(F, jnp.int32), 0)
+    q, lam, done, nonfinite, steps, _ = jax.lax.while_loop(cond, body, init)
+    phi_all = jax.vmap(lambda qq: _frame_constraints(model, qq))(q)
+    ok = done & ~nonfinite & (jnp.max(jnp.abs(phi_all), axis=-1) <= constraint_tol)
+    code = jnp.where(ok, SUCCESS, jnp.where(nonfinite, NONFINITE, NOT_CONVERGED))
+    lam_full = full_multipliers(model, q, lam, markers, weights)
+    return q, lam_full, code.astype(jnp.int32), steps
+
