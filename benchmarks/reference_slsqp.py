@@ -23,7 +23,8 @@ per model (:class:`SlsqpReference`, :class:`PenaltyReference`); :func:`solve_fra
 and :func:`solve_frame_penalty` keep a small cache of them keyed by the model object.
 
 Dependencies: numpy, scipy, jax and gojax only, so that tests can import it with
-``sys.path.insert(0, <benchmarks dir>)``.
+``sys.path.insert(0, <benchmarks dir>)``. The references jit their own JAX functions, so
+float64 must be JAX's default: call ``gj.configure(x64=True)`` first (they refuse otherwise).
 """
 
 from __future__ import annotations
@@ -37,7 +38,14 @@ import scipy.optimize
 
 import gojax as gj
 
-__all__ = ["SlsqpReference", "solve_frame_slsqp", "PenaltyReference", "solve_frame_penalty", "DEFAULT_PENALTIES", "frame_weights"]
+__all__ = [
+    "SlsqpReference",
+    "solve_frame_slsqp",
+    "PenaltyReference",
+    "solve_frame_penalty",
+    "DEFAULT_PENALTIES",
+    "frame_weights",
+]
 
 
 def frame_weights(model: gj.Model, markers_frame) -> tuple[np.ndarray, np.ndarray]:
@@ -45,14 +53,61 @@ def frame_weights(model: gj.Model, markers_frame) -> tuple[np.ndarray, np.ndarra
     weights, 0 where a marker is missing (any NaN coordinate)."""
     m = np.asarray(markers_frame, dtype=float)
     if m.shape != (model.n_markers, 3):
-        raise ValueError(f"markers_frame must have shape ({model.n_markers}, 3) in the model's marker order, got {m.shape}")
+        raise ValueError(
+            f"markers_frame must have shape ({model.n_markers}, 3) in the model's marker order, got {m.shape}"
+        )
     visible = np.all(np.isfinite(m), axis=-1)
     w = np.where(visible, np.asarray(model.marker_weights, dtype=float), 0.0)
     w = np.where(w > 0, w, 0.0)
     return np.where(visible[:, None], m, 0.0), w
 
 
-class SlsqpReference:
+class _FrameReference:
+    """What both references share: the model's sizes, the jitted objective ``f`` and the
+    warm-up that compiles every jitted function once (``compile_seconds``)."""
+
+    def __init__(self, model: gj.Model):
+        if not jax.config.jax_enable_x64:
+            raise RuntimeError("the scipy references compute in float64: call gj.configure(x64=True) first")
+        self.model = model
+        self.n_segments = model.n_segments
+        self.n_q = 12 * model.n_segments
+        self.n_constraints = model.n_constraints
+        S = model.n_segments
+
+        def objective(x, m, w):
+            r = m - gj.model_markers(model, x.reshape(S, 12))
+            return 0.5 * jnp.sum(w[:, None] * r**2)
+
+        self._f = jax.jit(objective)
+        self._build(model, S, objective)
+        t0 = time.perf_counter()
+        x, m, w = np.zeros(self.n_q), np.zeros((model.n_markers, 3)), np.ones(model.n_markers)
+        jax.block_until_ready(self._f(x, m, w))
+        self._warm_up(x, m, w)
+        self.compile_seconds = time.perf_counter() - t0
+
+    def _build(self, model, S, objective):
+        raise NotImplementedError
+
+    def _warm_up(self, x, m, w):
+        raise NotImplementedError
+
+    def _start(self, markers_frame, q0):
+        """``(markers, weights, x0)`` of one frame (see :func:`frame_weights`), ``q0`` checked."""
+        m, w = frame_weights(self.model, markers_frame)
+        x0 = np.asarray(q0, dtype=float).reshape(-1)
+        if x0.shape != (self.n_q,):
+            raise ValueError(f"q0 must have shape ({self.n_segments}, 12), got {np.shape(q0)}")
+        return m, w, x0
+
+    def objective(self, q, markers_frame) -> float:
+        """The (unpenalised) ``f(q)`` of one frame (``q`` [S, 12], markers [M, 3] in metres, NaN = missing)."""
+        m, w = frame_weights(self.model, markers_frame)
+        return float(self._f(np.asarray(q, dtype=float).reshape(-1), m, w))
+
+
+class SlsqpReference(_FrameReference):
     """Per-frame SLSQP reference for one model; the JAX functions are jitted once here.
 
     Example::
@@ -61,40 +116,16 @@ class SlsqpReference:
         q, f, info = ref.solve(markers[k], q0[k])
     """
 
-    def __init__(self, model: gj.Model):
-        self.model = model
-        self.n_segments = model.n_segments
-        self.n_q = 12 * model.n_segments
-        self.n_constraints = model.n_constraints
-        S = model.n_segments
-
-        def objective(x, m, w):
-            q = x.reshape(S, 12)
-            r = m - gj.model_markers(model, q)
-            return 0.5 * jnp.sum(w[:, None] * r**2)
-
+    def _build(self, model, S, objective):
         def cons(x):
             return gj.constraints(model, x.reshape(S, 12))
 
         self._f_and_grad = jax.jit(jax.value_and_grad(objective))
-        self._f = jax.jit(objective)
         self._cons_and_jac = jax.jit(lambda x: (cons(x), jax.jacfwd(cons)(x)))
-        self.compile_seconds = self._warm_up()
 
-    def _warm_up(self) -> float:
-        t0 = time.perf_counter()
-        x = np.zeros(self.n_q)
-        m = np.zeros((self.model.n_markers, 3))
-        w = np.ones(self.model.n_markers)
+    def _warm_up(self, x, m, w):
         jax.block_until_ready(self._f_and_grad(x, m, w))
-        jax.block_until_ready(self._f(x, m, w))
         jax.block_until_ready(self._cons_and_jac(x))
-        return time.perf_counter() - t0
-
-    def objective(self, q, markers_frame) -> float:
-        """``f(q)`` of one frame (``q`` [S, 12], markers [M, 3] in metres, NaN = missing)."""
-        m, w = frame_weights(self.model, markers_frame)
-        return float(self._f(np.asarray(q, dtype=float).reshape(-1), m, w))
 
     def solve(self, markers_frame, q0, ftol: float = 1e-15, maxiter: int = 1000):
         """Solve one frame from ``q0`` [S, 12].
@@ -105,10 +136,7 @@ class SlsqpReference:
             ``constraint_residual`` (max |Phi| at the solution) and ``seconds``
             (wall time of the SLSQP call, JAX evaluations included).
         """
-        m, w = frame_weights(self.model, markers_frame)
-        x0 = np.asarray(q0, dtype=float).reshape(-1)
-        if x0.shape != (self.n_q,):
-            raise ValueError(f"q0 must have shape ({self.n_segments}, 12), got {np.shape(q0)}")
+        m, w, x0 = self._start(markers_frame, q0)
 
         def fun(x):
             f, g = self._f_and_grad(x, m, w)
@@ -149,19 +177,20 @@ class SlsqpReference:
         return x.reshape(self.n_segments, 12), float(self._f(x, m, w)), info
 
 
-_CACHE: dict[int, tuple[gj.Model, SlsqpReference]] = {}
-_CACHE_SIZE = 8
+_CACHE: dict[tuple[type, int], tuple[gj.Model, _FrameReference]] = {}
+_CACHE_SIZE = 16
 
 
-def _reference_for(model: gj.Model) -> SlsqpReference:
-    # keyed by id(); the model is kept alive in the entry so its id cannot be reused
-    hit = _CACHE.get(id(model))
+def _reference_for(cls, model: gj.Model):
+    """The ``cls`` reference of ``model``, built once (a small cache keyed by class and id();
+    the model is kept alive in the entry so that its id cannot be reused)."""
+    hit = _CACHE.get((cls, id(model)))
     if hit is not None and hit[0] is model:
         return hit[1]
     if len(_CACHE) >= _CACHE_SIZE:
         _CACHE.pop(next(iter(_CACHE)))
-    ref = SlsqpReference(model)
-    _CACHE[id(model)] = (model, ref)
+    ref = cls(model)
+    _CACHE[(cls, id(model))] = (model, ref)
     return ref
 
 
@@ -173,7 +202,7 @@ def solve_frame_slsqp(model: gj.Model, markers_frame, q0, ftol: float = 1e-15, m
     :meth:`SlsqpReference.solve` for ``info``. The jitted JAX functions are built once
     per model object and cached.
     """
-    return _reference_for(model).solve(markers_frame, q0, ftol=ftol, maxiter=maxiter)
+    return _reference_for(SlsqpReference, model).solve(markers_frame, q0, ftol=ftol, maxiter=maxiter)
 
 
 # --------------------------------------------------------------------------- quadratic penalty + least_squares
@@ -183,7 +212,7 @@ def solve_frame_slsqp(model: gj.Model, markers_frame, q0, ftol: float = 1e-15, m
 DEFAULT_PENALTIES = (1e4, 1e7, 1e10, 1e13, 1e16)
 
 
-class PenaltyReference:
+class PenaltyReference(_FrameReference):
     """Per-frame quadratic-penalty reference for one model: scipy's ``least_squares`` on
     ``r(q) = [sqrt(w) (m - N Q); sqrt(mu) Phi(q)]`` (``1/2 |r|^2 = f(q) + mu/2 |Phi(q)|^2``),
     with the Jacobian from JAX (``jacfwd``), jitted once here.
@@ -194,46 +223,30 @@ class PenaltyReference:
         q, f, info = ref.solve(markers[k], q0[k], penalties=(1e4, 1e7, 1e10, 1e13, 1e16))
     """
 
-    def __init__(self, model: gj.Model):
-        self.model = model
-        self.n_segments = model.n_segments
-        self.n_q = 12 * model.n_segments
-        self.n_constraints = model.n_constraints
-        S = model.n_segments
-
+    def _build(self, model, S, objective):
         def residuals(x, m, sw, smu):
             q = x.reshape(S, 12)
             r = sw[:, None] * (m - gj.model_markers(model, q))
             return jnp.concatenate([r.reshape(-1), smu * gj.constraints(model, q)])
 
-        def objective(x, m, w):
-            r = m - gj.model_markers(model, x.reshape(S, 12))
-            return 0.5 * jnp.sum(w[:, None] * r**2)
-
         self._r = jax.jit(residuals)
         self._J = jax.jit(jax.jacfwd(residuals))
-        self._f = jax.jit(objective)
         self._phi = jax.jit(lambda x: gj.constraints(model, x.reshape(S, 12)))
-        self.compile_seconds = self._warm_up()
 
-    def _warm_up(self) -> float:
-        t0 = time.perf_counter()
-        x = np.zeros(self.n_q)
-        m = np.zeros((self.model.n_markers, 3))
-        w = np.ones(self.model.n_markers)
+    def _warm_up(self, x, m, w):
         jax.block_until_ready(self._r(x, m, w, 1.0))
         jax.block_until_ready(self._J(x, m, w, 1.0))
-        jax.block_until_ready(self._f(x, m, w))
         jax.block_until_ready(self._phi(x))
-        return time.perf_counter() - t0
 
-    def objective(self, q, markers_frame) -> float:
-        """The unpenalised ``f(q)`` of one frame (``q`` [S, 12], markers [M, 3], NaN = missing)."""
-        m, w = frame_weights(self.model, markers_frame)
-        return float(self._f(np.asarray(q, dtype=float).reshape(-1), m, w))
-
-    def solve(self, markers_frame, q0, penalties=DEFAULT_PENALTIES, method: str = "lm", tol: float = 1e-15,
-              max_nfev: int | None = 1000):
+    def solve(
+        self,
+        markers_frame,
+        q0,
+        penalties=DEFAULT_PENALTIES,
+        method: str = "lm",
+        tol: float = 1e-15,
+        max_nfev: int | None = 1000,
+    ):
         """Solve one frame from ``q0`` [S, 12] with an increasing penalty sequence.
 
         Args:
@@ -254,11 +267,8 @@ class PenaltyReference:
             constraint residual, objective, nfev, njev, status) and ``seconds`` (wall time
             of all ``least_squares`` calls, JAX evaluations included).
         """
-        m, w = frame_weights(self.model, markers_frame)
+        m, w, x = self._start(markers_frame, q0)
         sw = np.sqrt(w)
-        x = np.asarray(q0, dtype=float).reshape(-1)
-        if x.shape != (self.n_q,):
-            raise ValueError(f"q0 must have shape ({self.n_segments}, 12), got {np.shape(q0)}")
         mus = [float(p) for p in np.atleast_1d(np.asarray(penalties, dtype=float))]
         if not mus or any(p <= 0 for p in mus):
             raise ValueError(f"penalties must be positive, got {penalties!r}")
@@ -279,9 +289,16 @@ class PenaltyReference:
             nfev += int(res.nfev)
             njev += int(res.njev or 0)
             ok &= bool(res.status > 0)
-            stages.append({"penalty": mu, "constraint_residual": float(np.max(np.abs(phi))),
-                           "objective": float(self._f(x, m, w)), "nfev": int(res.nfev),
-                           "njev": int(res.njev or 0), "status": int(res.status)})
+            stages.append(
+                {
+                    "penalty": mu,
+                    "constraint_residual": float(np.max(np.abs(phi))),
+                    "objective": float(self._f(x, m, w)),
+                    "nfev": int(res.nfev),
+                    "njev": int(res.njev or 0),
+                    "status": int(res.status),
+                }
+            )
         info = {
             "success": ok,
             "status": int(res.status),
@@ -312,22 +329,7 @@ class _quiet_tolerance_warnings:
         return self._ctx.__exit__(*exc)
 
 
-_PENALTY_CACHE: dict[int, tuple[gj.Model, PenaltyReference]] = {}
-
-
-def _penalty_reference_for(model: gj.Model) -> PenaltyReference:
-    hit = _PENALTY_CACHE.get(id(model))
-    if hit is not None and hit[0] is model:
-        return hit[1]
-    if len(_PENALTY_CACHE) >= _CACHE_SIZE:
-        _PENALTY_CACHE.pop(next(iter(_PENALTY_CACHE)))
-    ref = PenaltyReference(model)
-    _PENALTY_CACHE[id(model)] = (model, ref)
-    return ref
-
-
-def solve_frame_penalty(model: gj.Model, markers_frame, q0, penalty=DEFAULT_PENALTIES, method: str = "lm",
-                        tol: float = 1e-15, max_nfev: int | None = 1000):
+def solve_frame_penalty(model: gj.Model, markers_frame, q0, penalty=DEFAULT_PENALTIES, **options):
     """Solve one frame with scipy's ``least_squares`` and a quadratic constraint penalty:
     ``(q [S, 12], objective, info)``.
 
@@ -338,7 +340,7 @@ def solve_frame_penalty(model: gj.Model, markers_frame, q0, penalty=DEFAULT_PENA
     ``mu = 1e12`` (objective 3e-9 below the constrained optimum, relatively: the mechanism
     constraints have large multipliers), 6e-15 after ``1e14`` and 2e-16 (round-off) after
     ``1e16``, the default sequence's last stage; Levenberg-Marquardt coped with the
-    conditioning, but its ``q`` then agrees with the constrained optimum only to ~1e-9. See :meth:`PenaltyReference.solve` for ``info``.
+    conditioning, but its ``q`` then agrees with the constrained optimum only to ~1e-9. ``options``
+    (``method``, ``tol``, ``max_nfev``) and ``info``: see :meth:`PenaltyReference.solve`.
     """
-    return _penalty_reference_for(model).solve(markers_frame, q0, penalties=penalty, method=method, tol=tol,
-                                               max_nfev=max_nfev)
+    return _reference_for(PenaltyReference, model).solve(markers_frame, q0, penalties=penalty, **options)

@@ -38,16 +38,6 @@ def random_segment(rng, length=0.4, angles_deg=(70.0, 105.0, 80.0)):
     return np.concatenate([u, rP, rP - v, w])
 
 
-def pytest_collection_modifyitems(config, items):
-    """The notebooks (nbmake) run as slow extras in the default session: what they show is
-    tested here (``test_cli_compare.py`` compares the seven models on the real trials,
-    ``test_study.py`` runs the synthetic validation), and a notebook takes two to three
-    minutes of the 15-minute suite. ``python -m pytest notebooks`` runs them alone."""
-    for item in items:
-        if str(item.fspath).endswith(".ipynb"):
-            item.add_marker(pytest.mark.slow)
-
-
 @pytest.fixture(autouse=True)
 def _stay_below_the_memory_map_limit():
     """A test worker compiles hundreds of solvers; XLA's CPU backend maps memory for each,

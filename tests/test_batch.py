@@ -1,4 +1,4 @@
-"""Many trials in one call, and the sharded path against the single-device one."""
+"""Many trials in one call of gj.solve, and the sharded path against the single-device one."""
 
 import os
 import subprocess
@@ -11,11 +11,11 @@ import pytest
 import gojax as gj
 
 
-def test_solve_many_equals_one_call_per_trial():
+def test_a_list_of_trials_equals_one_call_per_trial():
     model, a, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=70, noise_mm=1.0, sta_mm=5.0, seed=1)
     _, b, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=45, noise_mm=1.0, sta_mm=5.0, seed=2)
     heavy = model.with_weights(np.asarray(model.marker_weights) * np.linspace(0.5, 2.0, model.n_markers))
-    sols = gj.solve_many([model, heavy, model], [a, b, b])
+    sols = gj.solve([model, heavy, model], [a, b, b])
     assert [s.n_frames for s in sols] == [70, 45, 45]
     for sol, mdl, tr in zip(sols, [model, heavy, model], [a, b, b]):
         ref = gj.solve(mdl, tr)
@@ -25,13 +25,13 @@ def test_solve_many_equals_one_call_per_trial():
     # the weights matter: the second trial's two solutions differ
     assert float(np.max(np.abs(np.asarray(sols[1].q) - np.asarray(sols[2].q)))) > 1e-5
     with pytest.raises(ValueError, match="2 models for 3 trials"):
-        gj.solve_many([model, model], [a, b, b])
-    with pytest.raises(ValueError, match="fast path"):
-        gj.solve_many(model, [a], gj.SolverSettings(method="kkt"))
+        gj.solve([model, model], [a, b, b])
+    with pytest.raises(gj.InputError, match="q_init is for one trial"):
+        gj.solve(model, [a], q_init=np.zeros((70, 4, 12)))
 
 
 def test_frame_bucket_pads_little_and_shares_lengths():
-    from gojax.batch import frame_bucket
+    from gojax.solver import frame_bucket
 
     lengths = range(1, 5001)
     padded = [frame_bucket(n) for n in lengths]
@@ -55,7 +55,7 @@ def test_sharded_path_equals_the_single_device_path():
         _, b, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=40, noise_mm=1.0, sta_mm=5.0, seed=4)
         heavy = model.with_weights(np.asarray(model.marker_weights) * np.linspace(0.5, 2.0, model.n_markers))
         # one model; then one model per trial (two calls of one shape: one compiled solver)
-        sols = gj.solve_many(model, [a, b]) + gj.solve_many([heavy, model], [a, a])
+        sols = gj.solve(model, [a, b]) + gj.solve([heavy, model], [a, a])
         for sol, tr, mdl in zip(sols, [a, b, a, a], [model, model, heavy, model]):
             assert len(sol.q.sharding.device_set) == 2, sol.q.sharding
             ref = gj.solve(mdl, tr)

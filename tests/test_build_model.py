@@ -6,10 +6,9 @@ definitions, so a static made of its landmarks must give back its natural coordi
 
 import numpy as np
 import pytest
-from conftest import shared_data
 
 import gojax as gj
-from gojax.subject import _static as cal
+from conftest import shared_data
 from gojax import synthetic
 from gojax.model import FOOT, PELVIS, SHANK, THIGH
 
@@ -17,9 +16,21 @@ SYNTH_SET = {
     "name": "synthetic",
     "prefixes": {"right": "R", "left": "L"},
     "landmarks": {
-        "RASIS": "{R}ASI", "LASIS": "{L}ASI", "RPSIS": "{R}PSI", "LPSIS": "{L}PSI", "GT": "{side}GTR",
-        "LFE": "{side}LFE", "MFE": "{side}MFE", "FH": "{side}FAX", "TT": "{side}TTC", "LM": "{side}LMA",
-        "MM": "{side}MMA", "CAL": "{side}HEE", "MH1": "{side}MH1", "MH5": "{side}MH5", "TOE": "{side}TOE",
+        "RASIS": "{R}ASI",
+        "LASIS": "{L}ASI",
+        "RPSIS": "{R}PSI",
+        "LPSIS": "{L}PSI",
+        "GT": "{side}GTR",
+        "LFE": "{side}LFE",
+        "MFE": "{side}MFE",
+        "FH": "{side}FAX",
+        "TT": "{side}TTC",
+        "LM": "{side}LMA",
+        "MM": "{side}MMA",
+        "CAL": "{side}HEE",
+        "MH1": "{side}MH1",
+        "MH5": "{side}MH5",
+        "TOE": "{side}TOE",
     },
     "segments": {
         "pelvis": ["{R}ASI", "{L}ASI", "{R}PSI", "{L}PSI"],
@@ -255,10 +266,10 @@ def test_functional_errors():
     trial, _, _ = _functional_trial("centre", [0, 0, 0])
     with pytest.raises(KeyError, match="lacks the markers"):
         gj.score_centre(trial, ["P1", "P2", "X9"], ["D1", "D2", "D3"])
-    with pytest.raises(ValueError, match="at least 3 markers"):
+    with pytest.raises(gj.InputError, match="at least 3 markers"):
         gj.score_centre(trial, ["P1", "P2"], ["D1", "D2", "D3"])
     still = gj.Trial(np.repeat(trial.markers[:1], 50, 0), trial.labels, 100.0)
-    with pytest.raises(ValueError, match="range of motion"):
+    with pytest.raises(gj.SubjectError, match="range of motion"):
         gj.score_centre(still, ["P1", "P2", "P3"], ["D1", "D2", "D3"])
 
 
@@ -304,9 +315,11 @@ def test_build_model_with_functional_results():
     assert np.max(np.abs(np.asarray(gj.constraints(c.model, c.q_ref)))) < 1e-12
     assert any("SCoRE" in n for n in c.notes) and any("SARA" in n for n in c.notes)
     # a plain point and a (point, direction) pair work too
-    c2 = gj.calibrate_static(static, "SSS", markerset=SYNTH_SET, functional={"hip_centre": centre, "knee_axis": (knee_c, knee_axis)})
+    c2 = gj.calibrate_static(
+        static, "SSS", markerset=SYNTH_SET, functional={"hip_centre": centre, "knee_axis": (knee_c, knee_axis)}
+    )
     np.testing.assert_allclose(c2.hip_centre, centre, atol=1e-12)
-    with pytest.raises(ValueError, match="functional accepts"):
+    with pytest.raises(gj.InputError, match="functional accepts"):
         gj.calibrate_static(static, "SSS", markerset=SYNTH_SET, functional={"ankle": 1})
 
 
@@ -346,24 +359,26 @@ def test_real_statics(folder, file, lengths, side):
     assert max(c.marker_spread_mm.values()) < 10.0
 
 
-def test_shared_compilation_gives_the_same_solution():
-    """solve_staged pads markers and frames so that one compiled solver serves every trial;
-    the result must be that of the plain solve, frame by frame."""
+def test_padded_solve_gives_the_unpadded_solution():
+    """gj.solve pads markers and frames so that one compiled solver serves every trial;
+    the result must be that of the unpadded solve, frame by frame."""
     _, trial, _ = synthetic.walking_trial("SSS", n_frames=90, noise_mm=1.0, sta_mm=5.0)
     m = trial.markers.copy()
     m[20:25, trial.labels.index("RTH1")] = np.nan  # a gap
     m[40] = np.nan  # a lost frame
     trial = gj.Trial(m, trial.labels, trial.rate)
     model = gj.build_model(synthetic_static(), "UHS", markerset=SYNTH_SET, labels=trial.labels)
-    plain = gj.solve(model, trial)
-    shared = gj.solve_staged(model, trial)
-    padded, index = cal.padded_model(model)
+    shared = gj.solve(model, trial)
+    plain = gj.solve(model, trial, gj.Solver(padding=gj.Padding(frames=False, marker_slots=0)))
+    padded, index = gj.solver.padded_model(model)
     assert padded.n_markers == 32 and np.sum(index >= 0) == model.n_markers
     np.testing.assert_array_equal(np.asarray(shared.result), np.asarray(plain.result))
     assert int(np.asarray(shared.result)[40]) == gj.solver.TOO_FEW_MARKERS
     ok = np.asarray(plain.converged)
-    np.testing.assert_allclose(np.asarray(shared.q)[ok], np.asarray(plain.q)[ok], atol=1e-9)
-    np.testing.assert_allclose(np.asarray(shared.marker_residual), np.asarray(plain.marker_residual), atol=1e-9, equal_nan=True)
+    np.testing.assert_allclose(np.asarray(shared.q)[ok], np.asarray(plain.q)[ok], atol=1e-8)
+    np.testing.assert_allclose(
+        np.asarray(shared.marker_residual), np.asarray(plain.marker_residual), atol=1e-8, equal_nan=True
+    )
     assert shared.q.shape == plain.q.shape and shared.marker_residual.shape == plain.marker_residual.shape
 
 

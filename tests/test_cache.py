@@ -1,4 +1,4 @@
-"""The guard against the kernel's memory-map limit (gojax.cache.release_compiled_if_needed)."""
+"""The guard against the kernel's memory-map limit (gojax.solver.release_compiled_if_needed)."""
 
 import jax
 import numpy as np

@@ -4,8 +4,8 @@ import csv
 
 import numpy as np
 import pytest
-from conftest import shared_data
 
+from conftest import shared_data
 from gojax import study
 from gojax.cli import main
 
@@ -26,7 +26,16 @@ def test_compare_on_real_trials(tmp_path, capsys, folder, static, walk):
     out = tmp_path / "cmp"
     assert main(["compare", str(base / static), str(base / walk), "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    for name in ("table1.csv", "table1.md", "table2.csv", "table2.md", "figure1.png", "figure2.png", "figure3.png", "summary.json"):
+    for name in (
+        "table1.csv",
+        "table1.md",
+        "table2.csv",
+        "table2.md",
+        "figure1.png",
+        "figure2.png",
+        "figure3.png",
+        "summary.json",
+    ):
         assert (out / name).stat().st_size > 100, name
     rows = {r[0]: r[1:] for r in csv.reader(open(out / "table2.csv"))}
     assert list(rows)[1:] == [f"{a}-{b}" for a, b in study.PAIRS] + ["Average"]

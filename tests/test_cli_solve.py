@@ -7,10 +7,10 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import shared_data
 from test_build_model import SYNTH_SET, synthetic_static
 
 import gojax as gj
+from conftest import shared_data
 from gojax import synthetic
 from gojax.cli import main
 from gojax.data import ANGLE_COLUMNS, DISPLACEMENT_COLUMNS
@@ -84,11 +84,21 @@ def _read_csv(path):
 
 def test_solve_writes_every_output(files, tmp_path, capsys):
     out = tmp_path / "res"
-    rc, stdout, err = _run(["solve", files["static"], files["walk"], "--model", "UHS", "--markerset",
-                            files["mapping"], "--out", out], capsys)
+    rc, stdout, err = _run(
+        ["solve", files["static"], files["walk"], "--model", "UHS", "--markerset", files["mapping"], "--out", out],
+        capsys,
+    )
     assert rc == 0, err
     assert "UHS" in stdout and "walk" in stdout
-    for name in ("angles.csv", "displacements.csv", "frames.csv", "q.npz", "kinematics.mot", "angles.png", "summary.json"):
+    for name in (
+        "angles.csv",
+        "displacements.csv",
+        "frames.csv",
+        "q.npz",
+        "kinematics.mot",
+        "angles.png",
+        "summary.json",
+    ):
         assert (out / name).exists(), name
     header, a = _read_csv(out / "angles.csv")
     assert header == ["time", *ANGLE_COLUMNS]
@@ -107,8 +117,16 @@ def test_solve_writes_every_output(files, tmp_path, capsys):
     row = np.array(mot[7].split("\t"), float)
     assert row[4] == pytest.approx(-a[0, 4], abs=1e-5)  # OpenSim's knee angle is negative in flexion
     s = json.loads((out / "summary.json").read_text())
-    for key in ("frames", "converged_fraction", "max_constraint_residual", "marker_rms_mm", "marker_rms_mm_per_marker",
-                "marker_rms_mm_per_segment", "solve_seconds", "compile_seconds"):
+    for key in (
+        "frames",
+        "converged_fraction",
+        "max_constraint_residual",
+        "marker_rms_mm",
+        "marker_rms_mm_per_marker",
+        "marker_rms_mm_per_segment",
+        "solve_seconds",
+        "compile_seconds",
+    ):
         assert key in s, key
     assert s["frames"] == 150 and s["converged_fraction"] == 1.0
     assert s["max_constraint_residual"] <= 1e-10 and s["marker_rms_mm"] < 10.0
@@ -120,8 +138,22 @@ def test_solve_writes_every_output(files, tmp_path, capsys):
 
 def test_batch_with_gaps_reports_partial_frames(files, tmp_path, capsys):
     out = tmp_path / "batch"
-    rc, stdout, err = _run(["solve", files["static"], files["walk"], files["gaps"], "--model", "SSS,SHS",
-                            "--markerset", files["mapping"], "--out", out, "--no-plot"], capsys)
+    rc, stdout, err = _run(
+        [
+            "solve",
+            files["static"],
+            files["walk"],
+            files["gaps"],
+            "--model",
+            "SSS,SHS",
+            "--markerset",
+            files["mapping"],
+            "--out",
+            out,
+            "--no-plot",
+        ],
+        capsys,
+    )
     assert rc == 0, err
     assert "4/4" in err  # progress
     for trial in ("walk", "walk_gaps"):
@@ -168,7 +200,9 @@ def test_bad_input_messages(files, tmp_path, capsys):
     # a static without a landmark: the message lists it and shows a mapping
     s = synthetic_static(n_frames=5)
     keep = [i for i, x in enumerate(s.labels) if x != "RMFE"]
-    nomfe = write_trc(tmp_path / "static_nomfe.trc", gj.Trial(s.markers[:, keep], tuple(s.labels[i] for i in keep), 100.0))
+    nomfe = write_trc(
+        tmp_path / "static_nomfe.trc", gj.Trial(s.markers[:, keep], tuple(s.labels[i] for i in keep), 100.0)
+    )
     _bad(["solve", nomfe, walk, *common], capsys, "RMFE", "[landmarks]")
     # a unit mismatch: the trial in metres but declared as millimetres
     wrong = write_trc(tmp_path / "walk_units.trc", gj.load_trial(walk), units="mm", scale=1.0, z_up=False)
@@ -183,7 +217,9 @@ def test_bad_input_messages(files, tmp_path, capsys):
     col = write_trc(tmp_path / "static_collinear.trc", synthetic_static(n_frames=5, edit=line_up))
     t = gj.load_trial(walk)
     keep = [i for i, x in enumerate(t.labels) if x not in ("RLFE", "RMFE", "RGTR")]
-    noknee = write_trc(tmp_path / "walk_noknee.trc", gj.Trial(t.markers[:, keep], tuple(t.labels[i] for i in keep), t.rate, t.time))
+    noknee = write_trc(
+        tmp_path / "walk_noknee.trc", gj.Trial(t.markers[:, keep], tuple(t.labels[i] for i in keep), t.rate, t.time)
+    )
     _bad(["solve", col, noknee, "--markerset", mp, "--out", tmp_path / "o", "--model", "SSS"], capsys, "collinear")
     # bad options
     _bad(["solve", st, walk, "--model", "XYZ", "--out", tmp_path / "o"], capsys, "joint model")
@@ -194,8 +230,12 @@ def test_bad_input_messages(files, tmp_path, capsys):
 
 
 def test_no_traceback_from_a_fresh_process(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "gojax.cli", "solve", str(tmp_path / "missing.trc"), str(tmp_path / "x.c3d")],
-                       capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [sys.executable, "-m", "gojax.cli", "solve", str(tmp_path / "missing.trc"), str(tmp_path / "x.c3d")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and "no such file" in p.stderr
 
@@ -221,7 +261,9 @@ def test_cli_on_opensim_subject01(tmp_path, capsys):
 
 def test_cli_without_static(tmp_path, capsys):
     trial = shared_data("ezc3d_qualisys_isb", "Qualisys.c3d")
-    rc, stdout, err = _run(["solve", "-", trial, "--model", "SHS", "--side", "left", "--out", tmp_path, "--no-plot"], capsys)
+    rc, stdout, err = _run(
+        ["solve", "-", trial, "--model", "SHS", "--side", "left", "--out", tmp_path, "--no-plot"], capsys
+    )
     assert rc == 0, err
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["side"] == "left" and s["converged_fraction"] == 1.0 and s["marker_rms_mm"] < 20

@@ -1,4 +1,4 @@
-"""Tests of gojax.io: C3D/TRC/MOT readers, heel strikes, lab-axis detection.
+"""Tests of gojax.data's readers: C3D/TRC/MOT readers, heel strikes, lab-axis detection.
 
 Small files are written into tmp_path by the tests themselves; the real sample trials
 are read from ../shared/data beside the project (skipped when absent).
@@ -15,18 +15,18 @@ import numpy as np
 import pytest
 from ezc3d import ezc3d as ezc3d_swig
 
-from gojax.data._io import (
+from gojax import Trial
+from gojax.data import (
     AxesGuess,
     ForcePlate,
     TrialFileError,
-    _event_key,
     detect_axes,
     detect_heel_strikes,
     load_force_plates,
     load_trial,
     to_standard_frame,
 )
-from gojax import Trial
+from gojax.data._c3d import _event_key
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 
@@ -300,7 +300,10 @@ def test_c3d_actual_start_field_and_events(tmp_path):
 
 def test_c3d_actual_start_field_wins_over_header(tmp_path):
     p = write_c3d(
-        tmp_path / "asf.c3d", np.full((5, 1, 3), 300.0), ["A"], first_frame0=0,
+        tmp_path / "asf.c3d",
+        np.full((5, 1, 3), 300.0),
+        ["A"],
+        first_frame0=0,
         params={("TRIAL", "ACTUAL_START_FIELD"): [70001 & 0xFFFF, 70001 >> 16]},
     )
     with pytest.warns(UserWarning, match="ACTUAL_START_FIELD says the first frame is 70001"):
@@ -474,11 +477,20 @@ def test_heel_strikes_noise_dropouts_sign():
 
 
 _BODY = {  # standard frame: X anterior, Y up, Z right (m)
-    "RASI": (0.12, 1.00, 0.12), "LASI": (0.12, 1.00, -0.12), "RPSI": (-0.05, 1.05, 0.05),
-    "LPSI": (-0.05, 1.05, -0.05), "RTHI": (0.05, 0.75, 0.15), "LTHI": (0.05, 0.75, -0.15),
-    "RKNE": (0.05, 0.50, 0.10), "LKNE": (0.05, 0.50, -0.10), "RANK": (0.0, 0.08, 0.10),
-    "LANK": (0.0, 0.08, -0.10), "RHEE": (-0.05, 0.04, 0.10), "LHEE": (-0.05, 0.04, -0.10),
-    "RTOE": (0.15, 0.04, 0.10), "LTOE": (0.15, 0.04, -0.10),
+    "RASI": (0.12, 1.00, 0.12),
+    "LASI": (0.12, 1.00, -0.12),
+    "RPSI": (-0.05, 1.05, 0.05),
+    "LPSI": (-0.05, 1.05, -0.05),
+    "RTHI": (0.05, 0.75, 0.15),
+    "LTHI": (0.05, 0.75, -0.15),
+    "RKNE": (0.05, 0.50, 0.10),
+    "LKNE": (0.05, 0.50, -0.10),
+    "RANK": (0.0, 0.08, 0.10),
+    "LANK": (0.0, 0.08, -0.10),
+    "RHEE": (-0.05, 0.04, 0.10),
+    "LHEE": (-0.05, 0.04, -0.10),
+    "RTOE": (0.15, 0.04, 0.10),
+    "LTOE": (0.15, 0.04, -0.10),
 }
 
 
@@ -529,7 +541,7 @@ def test_axes_without_labels_overground():
     std = _body_trial(1.2, labels=[f"P{k}" for k in range(len(_BODY))])
     for Q in ROTATIONS:
         guess = detect_axes(_in_lab(std, Q))
-        back, R = to_standard_frame(_in_lab(std, Q), guess)
+        _, R = to_standard_frame(_in_lab(std, Q), guess)
         np.testing.assert_allclose(R @ Q, np.eye(3), atol=1e-12)
         assert guess.confident
 
@@ -574,12 +586,12 @@ def _assert_standard_body(trial: Trial):
     def find(*names):
         return [i for i, x in enumerate(labs) if x in names]
 
-    r, l = find("RASI", "R.ASIS", "R_IAS", "RASIS"), find("LASI", "L.ASIS", "L_IAS", "LASIS")
-    assert r and l
+    r, left = find("RASI", "R.ASIS", "R_IAS", "RASIS"), find("LASI", "L.ASIS", "L_IAS", "LASIS")
+    assert r and left
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        z_r, z_l = np.nanmean(moved.markers[:, r, 2]), np.nanmean(moved.markers[:, l, 2])
-        y_pelvis = np.nanmean(moved.markers[:, r + l, 1])
+        z_r, z_l = np.nanmean(moved.markers[:, r, 2]), np.nanmean(moved.markers[:, left, 2])
+        y_pelvis = np.nanmean(moved.markers[:, r + left, 1])
         y_all = np.nanmedian(moved.markers[..., 1])
     assert z_r - z_l > 0.15  # pelvis width, right is +Z
     assert y_pelvis > 0.8 and y_pelvis > y_all

@@ -4,9 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import random_segment
 
 import gojax as gj
+from conftest import random_segment
 from gojax.geometry import _natural as natural
 
 
@@ -33,7 +33,9 @@ def _primitives(rng):
         gj.SphereOnPlane(sphere_segment=2, plane_segment=1, centre=r(), plane_point=r(), normal=r(), radius=0.02),
         gj.Ligament(origin_segment=2, insertion_segment=1, origin=r(), insertion=r(), length=0.04),
         gj.SphereOnSphere(segment_a=1, segment_b=0, centre_a=r(), centre_b=r(), radius_a=0.03, radius_b=0.01),
-        gj.SphereOnSphere(segment_a=1, segment_b=0, centre_a=r(), centre_b=r(), radius_a=0.03, radius_b=0.01, internal=True),
+        gj.SphereOnSphere(
+            segment_a=1, segment_b=0, centre_a=r(), centre_b=r(), radius_a=0.03, radius_b=0.01, internal=True
+        ),
     ]
 
 
@@ -76,13 +78,22 @@ def test_primitive_values_closed_form():
     lig = gj.Ligament(origin_segment=0, insertion_segment=1, origin=(0, 0, 0), insertion=(0, 0, 0), length=0.06)
     assert float(lig(q)[0]) == pytest.approx(0.1**2 - 0.06**2, abs=1e-15)
     # sphere centre 0.05 above a plane through rP of segment 1 with normal +Y (direction n = (0, 1/L, 0))
-    sop = gj.SphereOnPlane(sphere_segment=0, plane_segment=1, centre=(0, 0.05 / 0.4, 0), plane_point=(0, 0, 0), normal=(0, 1 / 0.4, 0), radius=0.05)
+    sop = gj.SphereOnPlane(
+        sphere_segment=0,
+        plane_segment=1,
+        centre=(0, 0.05 / 0.4, 0),
+        plane_point=(0, 0, 0),
+        normal=(0, 1 / 0.4, 0),
+        radius=0.05,
+    )
     assert float(sop(q)[0]) == pytest.approx(0.0, abs=1e-15)
     sph = gj.Spherical(proximal=0, distal=1, proximal_point=(0, 0, 0), distal_point=(0, 0, 0))
     np.testing.assert_allclose(sph(q), [-0.1, 0, 0], atol=1e-15)
     aa = gj.AxisAngle(segment_a=0, segment_b=1, direction_a=(0, 0, 1), direction_b=(0, 1, 0), value=0.0)
     assert float(aa(q)[0]) == pytest.approx(0.0, abs=1e-15)
-    sos = gj.SphereOnSphere(segment_a=0, segment_b=1, centre_a=(0, 0, 0), centre_b=(0, 0, 0), radius_a=0.07, radius_b=0.03)
+    sos = gj.SphereOnSphere(
+        segment_a=0, segment_b=1, centre_a=(0, 0, 0), centre_b=(0, 0, 0), radius_a=0.07, radius_b=0.03
+    )
     assert float(sos(q)[0]) == pytest.approx(0.0, abs=1e-15)
 
 

@@ -3,10 +3,10 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import random_segment
 
 import gojax as gj
-from gojax.geometry import _frames as frames, _natural as natural
+from conftest import random_segment
+from gojax.geometry import _frames as frames
 from gojax.kinematics._jcs import _zxy, _zyx
 
 
@@ -103,8 +103,11 @@ def test_angle_signs_follow_the_driving_motion():
         x = np.asarray(kin.angles[joint])[:, 0]
         r = np.corrcoef(x, truth.drivers[driver])[0, 1]
         assert r > 0.99, (joint, r)
-    drivers = {"hip": ("hip_FE", "hip_AA", "hip_IER"), "knee": ("knee_FE", "knee_AA", "knee_IER"),
-               "ankle": ("ankle_FE", "ankle_inversion", "ankle_IER")}
+    drivers = {
+        "hip": ("hip_FE", "hip_AA", "hip_IER"),
+        "knee": ("knee_FE", "knee_AA", "knee_IER"),
+        "ankle": ("ankle_FE", "ankle_inversion", "ankle_IER"),
+    }
     for joint, names in drivers.items():  # adduction/inversion and internal rotation too
         a = np.asarray(kin.angles[joint])
         for k, name in enumerate(names):

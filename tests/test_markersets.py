@@ -3,35 +3,126 @@
 import json
 
 import pytest
-from conftest import shared_data
 
 import gojax as gj
+from conftest import shared_data
+from gojax import subject
 from gojax.subject import _markersets as ms
 
 OPENSIM_LABELS = [
-    "R.ASIS", "L.ASIS", "V.Sacral", "R.Thigh.Upper", "R.Thigh.Front", "R.Thigh.Rear", "R.Knee.Lat", "R.Knee.Med",
-    "R.Shank.Upper", "R.Shank.Front", "R.Shank.Rear", "R.Ankle.Lat", "R.Ankle.Med", "R.Heel", "R.Midfoot.Sup",
-    "R.Midfoot.Lat", "R.Toe.Tip", "R.Toe.Lat", "R.Toe.Med", "Sternum", "Top.Head",
+    "R.ASIS",
+    "L.ASIS",
+    "V.Sacral",
+    "R.Thigh.Upper",
+    "R.Thigh.Front",
+    "R.Thigh.Rear",
+    "R.Knee.Lat",
+    "R.Knee.Med",
+    "R.Shank.Upper",
+    "R.Shank.Front",
+    "R.Shank.Rear",
+    "R.Ankle.Lat",
+    "R.Ankle.Med",
+    "R.Heel",
+    "R.Midfoot.Sup",
+    "R.Midfoot.Lat",
+    "R.Toe.Tip",
+    "R.Toe.Lat",
+    "R.Toe.Med",
+    "Sternum",
+    "Top.Head",
 ]
 PIG_IST_LABELS = [
-    "ROFF", "RASI", "LASI", "VSAC", "RPSI", "LPSI", "RGRT", "RTHI", "RLFC", "RTTB", "RSHA", "RLMA", "RPM1", "RCAL",
-    "RTOE", "LGRT", "LTHI", "LLFC", "LTTB", "LSHA", "LLMA", "LPM1", "LCAL", "LTOE", "RMFC", "LMFC", "RMMA", "LMMA",
+    "ROFF",
+    "RASI",
+    "LASI",
+    "VSAC",
+    "RPSI",
+    "LPSI",
+    "RGRT",
+    "RTHI",
+    "RLFC",
+    "RTTB",
+    "RSHA",
+    "RLMA",
+    "RPM1",
+    "RCAL",
+    "RTOE",
+    "LGRT",
+    "LTHI",
+    "LLFC",
+    "LTTB",
+    "LSHA",
+    "LLMA",
+    "LPM1",
+    "LCAL",
+    "LTOE",
+    "RMFC",
+    "LMFC",
+    "RMMA",
+    "LMMA",
 ]
 PIG_VICON_LABELS = ["LASI", "RASI", "SACR", "RTHI", "RKNE", "RKNM", "RTIB", "RANK", "RMED", "RHEE", "RTOE"]
 ISB_LABELS = [
-    "L_IAS", "L_IPS", "R_IPS", "R_IAS", "R_FTC", "R_WAND1", "R_FLE", "R_FME", "R_FAX", "R_TTC", "R_WAND2", "R_FAL",
-    "R_TAM", "R_FCC", "R_FM1", "R_FM5", "L_FTC", "L_FLE", "L_FME", "L_FAL", "L_TAM", "L_FCC", "L_FM1", "L_FM5", "CV7",
+    "L_IAS",
+    "L_IPS",
+    "R_IPS",
+    "R_IAS",
+    "R_FTC",
+    "R_WAND1",
+    "R_FLE",
+    "R_FME",
+    "R_FAX",
+    "R_TTC",
+    "R_WAND2",
+    "R_FAL",
+    "R_TAM",
+    "R_FCC",
+    "R_FM1",
+    "R_FM5",
+    "L_FTC",
+    "L_FLE",
+    "L_FME",
+    "L_FAL",
+    "L_TAM",
+    "L_FCC",
+    "L_FM1",
+    "L_FM5",
+    "CV7",
 ]
 CAST_LABELS = [
-    "RASIS", "LASIS", "RPSIS", "LPSIS", "RGT", "RLFE", "RMFE", "RLM", "RSPH", "RCAL", "RMFH5", "RMFH1", "RTT2",
-    "RTHI1", "RTHI2", "RTHI3", "RLEG1", "RLEG2", "RLEG3", "C7", "T10",
+    "RASIS",
+    "LASIS",
+    "RPSIS",
+    "LPSIS",
+    "RGT",
+    "RLFE",
+    "RMFE",
+    "RLM",
+    "RSPH",
+    "RCAL",
+    "RMFH5",
+    "RMFH1",
+    "RTT2",
+    "RTHI1",
+    "RTHI2",
+    "RTHI3",
+    "RLEG1",
+    "RLEG2",
+    "RLEG3",
+    "C7",
+    "T10",
 ]
 
 
 @pytest.mark.parametrize(
     "labels, expected, thigh",
     [
-        (OPENSIM_LABELS, "opensim-gait2354", {"R.Thigh.Upper", "R.Thigh.Front", "R.Thigh.Rear", "R.Knee.Lat", "R.Knee.Med"}),
+        (
+            OPENSIM_LABELS,
+            "opensim-gait2354",
+            {"R.Thigh.Upper", "R.Thigh.Front", "R.Thigh.Rear", "R.Knee.Lat", "R.Knee.Med"},
+        ),
         (PIG_IST_LABELS, "plug-in-gait", {"RGRT", "RTHI", "RLFC", "RMFC"}),
         (PIG_VICON_LABELS, "plug-in-gait", {"RTHI", "RKNE", "RKNM"}),
         (ISB_LABELS, "isb", {"R_FTC", "R_WAND1", "R_FLE", "R_FME"}),
@@ -68,7 +159,7 @@ def test_loose_matching_case_and_subject_prefix():
     assert r.name == "plug-in-gait"
     assert r.rename["Subject01:rasi"] == "RASI"
     assert r.landmarks["LFE"] == "RLFC"  # canonical names
-    assert ms.match_labels(["RASI", "XYZ"], ["subj:RASI", "rasi"]) == {"RASI": "subj:RASI"}
+    assert subject.match_labels(["RASI", "XYZ"], ["subj:RASI", "rasi"]) == {"RASI": "subj:RASI"}
 
 
 def test_missing_landmark_message_lists_missing_unknown_and_example():
@@ -92,8 +183,15 @@ MAPPING = {
     "name": "my-lab",
     "prefixes": {"right": "R", "left": "L"},
     "landmarks": {
-        "RASIS": "{R}AS", "LASIS": "{L}AS", "SACRUM": "SAC", "LFE": "{side}KL", "MFE": "{side}KM",
-        "LM": "{side}AL", "MM": "{side}AM", "TOE": "{side}TO", "CAL": "{side}HE",
+        "RASIS": "{R}AS",
+        "LASIS": "{L}AS",
+        "SACRUM": "SAC",
+        "LFE": "{side}KL",
+        "MFE": "{side}KM",
+        "LM": "{side}AL",
+        "MM": "{side}AM",
+        "TOE": "{side}TO",
+        "CAL": "{side}HE",
     },
     "segments": {
         "pelvis": ["{R}AS", "{L}AS", "SAC"],
@@ -102,7 +200,24 @@ MAPPING = {
         "foot": ["{side}HE", "{side}TO", "{side}F5"],
     },
 }
-MY_LABELS = ["RAS", "LAS", "SAC", "RT1", "RT2", "RT3", "RKL", "RKM", "RS1", "RS2", "RS3", "RAL", "RAM", "RHE", "RTO", "RF5"]
+MY_LABELS = [
+    "RAS",
+    "LAS",
+    "SAC",
+    "RT1",
+    "RT2",
+    "RT3",
+    "RKL",
+    "RKM",
+    "RS1",
+    "RS2",
+    "RS3",
+    "RAL",
+    "RAM",
+    "RHE",
+    "RTO",
+    "RF5",
+]
 
 
 def _toml(d):
@@ -124,7 +239,7 @@ def test_user_mapping_file(tmp_path, suffix):
     assert r.landmarks["LFE"] == "RKL" and r.landmarks["SACRUM"] == "SAC"
     assert r.segments["foot"] == ("RHE", "RTO", "RF5")
     # the same file, as a dict, and through get_markerset
-    assert ms.get_markerset(MAPPING).resolve("right", MY_LABELS).segments == r.segments
+    assert subject.get_markerset(MAPPING).resolve("right", MY_LABELS).segments == r.segments
     # round trip
     again = ms.markerset_from_dict(m.to_dict())
     assert again.resolve("left").landmarks["LFE"] == "LKL"
@@ -133,7 +248,7 @@ def test_user_mapping_file(tmp_path, suffix):
 def test_example_mapping_parses():
     import tomllib
 
-    m = ms.markerset_from_dict(tomllib.loads(ms.MAPPING_EXAMPLE))
+    m = ms.markerset_from_dict(tomllib.loads(subject.MAPPING_EXAMPLE))
     assert m.resolve("right").landmarks["LFE"] == "RKNE"
 
 
@@ -153,7 +268,7 @@ def test_bad_mapping_files(tmp_path):
     with pytest.raises(FileNotFoundError):
         gj.load_markerset(tmp_path / "absent.toml")
     with pytest.raises(gj.MarkerSetError, match="unknown marker set"):
-        ms.get_markerset("no-such-protocol")
+        subject.get_markerset("no-such-protocol")
 
 
 @pytest.mark.parametrize(

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import gojax as gj
-from gojax.model import _mechanisms as M
+from gojax import model as M
 from gojax.kinematics import _passive as P
 
 

@@ -3,9 +3,10 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import random_segment
 
-from gojax.geometry import _frames as frames, _natural as natural
+from conftest import random_segment
+from gojax.geometry import _frames as frames
+from gojax.geometry import _natural as natural
 
 ANGLES = [(90.0, 90.0, 90.0), (70.0, 105.0, 80.0), (60.0, 115.0, 75.0), (110.0, 60.0, 100.0)]
 
@@ -99,6 +100,10 @@ def test_b_matrices_orthogonal_segment_are_simple():
     B = np.asarray(frames.b_matrix(0.4, np.pi / 2, np.pi / 2, np.pi / 2, "uv"))
     np.testing.assert_allclose(B, np.diag([1.0, 0.4, 1.0]), atol=1e-15)
     for kind in ("wu", "uw"):
-        np.testing.assert_allclose(np.asarray(frames.b_matrix(0.4, np.pi / 2, np.pi / 2, np.pi / 2, kind)), np.diag([1.0, 0.4, 1.0]), atol=1e-15)
+        np.testing.assert_allclose(
+            np.asarray(frames.b_matrix(0.4, np.pi / 2, np.pi / 2, np.pi / 2, kind)),
+            np.diag([1.0, 0.4, 1.0]),
+            atol=1e-15,
+        )
     with pytest.raises(ValueError, match="unknown frame kind"):
         frames.b_matrix(0.4, 1.0, 1.0, 1.0, "vw")

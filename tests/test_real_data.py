@@ -12,14 +12,18 @@ Each dataset's seven models are solved once (module cache) and shared by the tes
 
 import numpy as np
 import pytest
-from conftest import shared_data
 
 import gojax as gj
-from gojax.subject import _static as cal
+from conftest import shared_data
+from gojax import subject
 from gojax.solver import SUCCESS, TOO_FEW_MARKERS
+from gojax.subject import _landmarks
 
 DATASETS = {
-    "opensim": (("opensim_gait2354_subject01", "subject01_static.trc"), ("opensim_gait2354_subject01", "subject01_walk1.trc")),
+    "opensim": (
+        ("opensim_gait2354_subject01", "subject01_static.trc"),
+        ("opensim_gait2354_subject01", "subject01_walk1.trc"),
+    ),
     "ist": (("c3dorg_ist_static_gait", "Static_Pose.c3d"), ("c3dorg_ist_static_gait", "Gait_with_EMG.c3d")),
     "isb": (None, ("ezc3d_qualisys_isb", "Qualisys.c3d")),
 }
@@ -32,15 +36,15 @@ def solved(name):
     if name in _SOLVED:
         return _SOLVED[name]
     static_parts, trial_parts = DATASETS[name]
-    trial, _, axes = cal.load_standard(shared_data(*trial_parts))
+    trial, _, axes = subject.load_standard(shared_data(*trial_parts))
     assert axes.confident, axes.reason
-    static = trial if static_parts is None else cal.load_standard(shared_data(*static_parts))[0]
+    static = trial if static_parts is None else subject.load_standard(shared_data(*static_parts))[0]
     out = {}
     for jm in gj.JOINT_MODELS:
         c = gj.calibrate_static(static, jm, labels=trial.labels)
         tr = c.prepare(trial)
         gaps = gj.check_trial(c.model, tr)
-        sol = gj.solve_staged(c.model, tr)
+        sol = gj.solve(c.model, tr)
         out[jm] = (c, tr, sol, gaps)
     _SOLVED[name] = out
     return out
@@ -50,7 +54,7 @@ def solved(name):
 def test_all_models_on_real_trials(name):
     results = solved(name)
     print(f"\n{name}: model, converged, max|Phi|, marker RMS (mm) overall / foot shank thigh pelvis, max frame RMS")
-    for jm, (c, trial, sol, gaps) in results.items():
+    for jm, (c, _trial, sol, gaps) in results.items():
         res = np.asarray(sol.result)
         # every frame converged or explicitly reported as unsolvable (too few markers)
         assert np.all((res == SUCCESS) | (res == TOO_FEW_MARKERS)), (jm, sol.report())
@@ -62,10 +66,13 @@ def test_all_models_on_real_trials(name):
         assert np.max(cr) <= 1e-10, (jm, np.max(cr))
         mr = np.asarray(sol.marker_residual)
         rms = 1e3 * np.sqrt(np.nanmean(mr**2))
-        per_seg = cal.segment_marker_rms(c.model, mr)
+        per_seg = gj.model.segment_marker_rms(c.model, mr)
         frame_rms = 1e3 * np.sqrt(np.nanmean(mr[ok] ** 2, axis=1))
-        print(f"  {jm}: {ok.mean():6.1%} {np.max(cr):8.1e} {rms:5.1f} / "
-              + " ".join(f"{per_seg[s]:5.1f}" for s in gj.SEGMENTS) + f"  {frame_rms.max():5.1f}")
+        print(
+            f"  {jm}: {ok.mean():6.1%} {np.max(cr):8.1e} {rms:5.1f} / "
+            + " ".join(f"{per_seg[s]:5.1f}" for s in gj.SEGMENTS)
+            + f"  {frame_rms.max():5.1f}"
+        )
         assert rms < 20.0
         assert all(v < 20.0 for v in per_seg.values()), per_seg
         assert frame_rms.max() < 30.0  # no frame on a wrong assembly branch of a mechanism
@@ -92,7 +99,9 @@ def test_opensim_ik_agreement():
     ik = _read_mot(shared_data("opensim_gait2354_subject01", "subject01_walk1_ik.mot"))
     results = solved("opensim")
     t = ik["time"]
-    print("\nOpenSim IK (gait2354) vs gojax: r, RMS difference, mean offset (gojax - OpenSim), SD of the difference (deg)")
+    print(
+        "\nOpenSim IK (gait2354) vs gojax: r, RMS difference, mean offset (gojax - OpenSim), SD of the difference (deg)"
+    )
     for jm, (c, trial, sol, _) in results.items():
         kin = gj.joint_kinematics(c.model, sol.q)
         assert trial.time[0] <= t[0] and trial.time[-1] >= t[-1]
@@ -110,35 +119,39 @@ def test_opensim_ik_agreement():
 
 def test_functional_calibration_biobuddy():
     d = ("biobuddy_functional_ECH",)
-    hip, _, _ = cal.load_standard(shared_data(*d, "right_hip.c3d"))
-    knee, _, _ = cal.load_standard(shared_data(*d, "right_knee.c3d"))
-    anat, _, _ = cal.load_standard(shared_data(*d, "anat_pose_ECH.c3d"))
+    hip, _, _ = subject.load_standard(shared_data(*d, "right_hip.c3d"))
+    knee, _, _ = subject.load_standard(shared_data(*d, "right_knee.c3d"))
+    anat, _, _ = subject.load_standard(shared_data(*d, "anat_pose_ECH.c3d"))
     pelvis = ["RASIS", "LASIS", "RPSIS", "LPSIS"]
     thigh = ["RTHI1", "RTHI2", "RTHI3"]
     leg = ["RLEG1", "RLEG2", "RLEG3"]
     score = gj.score_centre(hip, pelvis, thigh)
     sara = gj.sara_axis(knee, thigh, leg)
-    print(f"\nSCoRE: {score.range_deg:.0f} deg of hip motion, residual {score.rms_mm:.1f} mm; "
-          f"SARA: {sara.range_deg:.0f} deg of knee motion, residual {sara.rms_mm:.1f} mm, "
-          f"singular values {np.round(sara.singular_values[-2:], 2)}")
+    print(
+        f"\nSCoRE: {score.range_deg:.0f} deg of hip motion, residual {score.rms_mm:.1f} mm; "
+        f"SARA: {sara.range_deg:.0f} deg of knee motion, residual {sara.rms_mm:.1f} mm, "
+        f"singular values {np.round(sara.singular_values[-2:], 2)}"
+    )
     assert score.range_deg > 30 and score.rms_mm < 15.0
     assert sara.range_deg > 30 and sara.singular_values[-1] < 0.2 * sara.singular_values[-2]
     for trial in (anat, knee):
         lm = {r: trial.select([r])[:, 0] for r in pelvis}
-        hr, _, _, _ = cal.harrington_hip_centres(lm)
-        _, x, y, z, _, _ = cal._pelvis_axes(lm)
+        hr, _, _, _ = subject.harrington_hip_centres(lm)
+        _, x, y, z, _, _ = _landmarks.pelvis_axes(lm)
         diff = score.in_trial(trial) - hr
         dist = 1e3 * np.nanmedian(np.linalg.norm(diff, axis=-1))
         comp = 1e3 * np.nanmedian(np.stack([np.sum(diff * e, -1) for e in (x, y, z)], -1), axis=0)
         p, u = sara.in_trial(trial)
-        ep = cal_module._unit(trial.select(["RLFE"])[:, 0] - trial.select(["RMFE"])[:, 0])
+        ep = _landmarks.unit(trial.select(["RLFE"])[:, 0] - trial.select(["RMFE"])[:, 0])
         ang = np.degrees(np.arccos(np.clip(np.abs(np.sum(ep * u, -1)), 0, 1)))
         kjc = 0.5 * (trial.select(["RLFE"])[:, 0] + trial.select(["RMFE"])[:, 0])
         v = kjc - p
         off = 1e3 * np.linalg.norm(v - np.sum(v * u, -1, keepdims=True) * u, axis=-1)
-        print(f"  in {trial.name}: SCoRE - Harrington {dist:.1f} mm (anterior {comp[0]:+.1f}, superior {comp[1]:+.1f}, "
-              f"right {comp[2]:+.1f}); SARA vs epicondyle axis {np.nanmedian(ang):.1f} deg, epicondyle midpoint "
-              f"{np.nanmedian(off):.1f} mm from the SARA axis")
+        print(
+            f"  in {trial.name}: SCoRE - Harrington {dist:.1f} mm (anterior {comp[0]:+.1f}, superior {comp[1]:+.1f}, "
+            f"right {comp[2]:+.1f}); SARA vs epicondyle axis {np.nanmedian(ang):.1f} deg, epicondyle midpoint "
+            f"{np.nanmedian(off):.1f} mm from the SARA axis"
+        )
         assert dist < 30.0
         assert np.nanmedian(off) < 20.0
         assert np.nanmedian(ang) < (20.0 if trial is knee else 35.0)
@@ -162,10 +175,10 @@ def test_functional_calibration_biobuddy():
 )
 def test_standard_frame_of_shared_files(parts):
     """After load_standard: metres, Y up (pelvis above the feet), X the walking/facing direction, Z right."""
-    trial, R, axes = cal.load_standard(shared_data(*parts))
+    trial, R, axes = subject.load_standard(shared_data(*parts))
     assert np.isclose(np.linalg.det(R), 1.0)
     r = gj.detect_markerset(trial.labels, "right", require_landmarks=False)
-    t = cal.rename_labels(trial, r.rename)
+    t = subject.rename_labels(trial, r.rename)
     asis_r, asis_l = t.select([r.landmarks["RASIS"]])[:, 0], t.select([r.landmarks["LASIS"]])[:, 0]
     foot = t.select([r.landmarks.get("CAL", r.landmarks.get("TOE"))])[:, 0]
     assert 0.5 < np.nanmedian(asis_r[:, 1] - foot[:, 1]) < 1.3  # metres, up
@@ -181,7 +194,7 @@ def test_missing_anatomical_marker_in_a_real_walk():
     m = trial.markers.copy()
     m[100:160, trial.labels.index("R_FLE")] = np.nan
     gappy = gj.Trial(m, trial.labels, trial.rate, trial.time, name="isb without R_FLE")
-    sol2 = gj.solve_staged(c.model, gappy)
+    sol2 = gj.solve(c.model, gappy)
     assert bool(np.all(np.asarray(sol2.converged)))
     a = np.asarray(gj.joint_kinematics(c.model, sol.q).angles["knee"])
     b = np.asarray(gj.joint_kinematics(c.model, sol2.q).angles["knee"])

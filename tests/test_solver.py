@@ -11,6 +11,8 @@ import gojax as gj
 from gojax.solver import NOT_CONVERGED, SUCCESS, TOO_FEW_MARKERS
 
 CORE_MODELS = ["SSS", "USS", "SHS", "UHS"]
+KKT = gj.Solver(method=gj.KKTNewton(), fallback=())
+AL = gj.Solver(method=gj.AugmentedLagrangian(), fallback=())
 
 
 def _perturb(q, rng, angle_deg=5.0, shift_m=0.01):
@@ -44,11 +46,12 @@ def test_noiseless_trial_recovers_truth(joints):
 @pytest.mark.parametrize("joints", ["SSS", "UHS"])
 @pytest.mark.parametrize("method", ["kkt", "al"])
 def test_converges_to_truth_from_a_perturbed_start(joints, method):
+    solver = {"kkt": KKT, "al": AL}[method]
     """The start is 5 degrees and 1 cm off on every segment: the solver must do the work."""
     model, trial, truth = gj.synthetic.walking_trial(joints=joints, n_frames=60, noise_mm=0.0, sta_mm=0.0)
     q_init = _perturb(truth.q, np.random.default_rng(3))
     assert np.max(np.abs(q_init - truth.q)) > 0.02
-    sol = gj.solve(model, trial, method=method, q_init=q_init)
+    sol = gj.solve(model, trial, solver, q_init=q_init)
     assert bool(np.all(sol.converged)), sol.report()
     assert float(np.max(sol.constraint_residual)) <= 1e-10
     assert float(np.max(np.abs(np.asarray(sol.q) - truth.q))) <= 1e-8
@@ -62,14 +65,26 @@ def _slsqp(model, markers, q0):
         r = np.asarray(gj.marker_residuals(model, jnp.asarray(x.reshape(4, 12)), markers))
         return 0.5 * float(np.sum(w[:, None] * r**2))
 
-    fj = jax.jit(jax.value_and_grad(lambda x: 0.5 * jnp.sum(jnp.asarray(w)[:, None] * gj.marker_residuals(model, x.reshape(4, 12), markers) ** 2)))
+    fj = jax.jit(
+        jax.value_and_grad(
+            lambda x: (
+                0.5 * jnp.sum(jnp.asarray(w)[:, None] * gj.marker_residuals(model, x.reshape(4, 12), markers) ** 2)
+            )
+        )
+    )
     cj = jax.jit(lambda x: gj.constraints(model, x.reshape(4, 12)))
     jj = jax.jit(jax.jacfwd(lambda x: gj.constraints(model, x.reshape(4, 12))))
     res = minimize(
         lambda x: float(fj(jnp.asarray(x))[0]),
         q0.reshape(-1),
         jac=lambda x: np.asarray(fj(jnp.asarray(x))[1]),
-        constraints=[{"type": "eq", "fun": lambda x: np.asarray(cj(jnp.asarray(x))), "jac": lambda x: np.asarray(jj(jnp.asarray(x)))}],
+        constraints=[
+            {
+                "type": "eq",
+                "fun": lambda x: np.asarray(cj(jnp.asarray(x))),
+                "jac": lambda x: np.asarray(jj(jnp.asarray(x))),
+            }
+        ],
         method="SLSQP",
         options={"ftol": 1e-16, "maxiter": 500},
     )
@@ -96,26 +111,31 @@ def test_noisy_trial_is_optimal_against_slsqp(joints):
 
 def test_methods_and_batchings_agree():
     model, trial, _ = gj.synthetic.walking_trial(joints="UHS", n_frames=120, noise_mm=2.0, sta_mm=10.0, seed=2)
-    ref = gj.solve(model, trial, method="kkt", batching="vmap")
+    ref = gj.solve(model, trial, gj.Solver(method=gj.KKTNewton(batching="vmap"), fallback=()))
     assert bool(np.all(ref.converged))
-    # batching applies to the per-frame optimistix solvers (kkt, al, and the fallback of auto);
-    # auto's fast path steps every frame at once, so one batching of it is enough here
-    for method, batching in [(m, b) for m in ("kkt", "al") for b in ("vmap", "map", "scan")] + [("auto", "map")]:
-        sol = gj.solve(model, trial, method=method, batching=batching)
-        assert bool(np.all(sol.converged)), (method, batching, sol.report())
+    # batching applies to the per-frame optimistix methods (KKT-Newton, the augmented
+    # Lagrangian, the fallback); the rigid-segment SQP steps every frame at once
+    methods = [cls(batching=b) for cls in (gj.KKTNewton, gj.AugmentedLagrangian) for b in ("vmap", "map", "scan")]
+    for method in methods + [gj.RigidSQP()]:
+        sol = gj.solve(model, trial, gj.Solver(method=method, fallback=()))
+        assert bool(np.all(sol.converged)), (method, sol.report())
         assert float(np.max(sol.constraint_residual)) <= 1e-10
-        np.testing.assert_allclose(np.asarray(sol.q), np.asarray(ref.q), atol=1e-8, err_msg=f"{method}/{batching}")
+        np.testing.assert_allclose(np.asarray(sol.q), np.asarray(ref.q), atol=1e-8, err_msg=str(method))
 
 
 def test_redundant_constraints_fall_back_to_augmented_lagrangian():
     model, trial, _ = gj.synthetic.walking_trial(joints="UHS", n_frames=50, noise_mm=1.0, sta_mm=5.0, seed=4)
     plain = gj.solve(model, trial)
     hip = model.joint("hip")
-    duplicated = eqx.tree_at(lambda m: m.joints, model, model.joints + (gj.Joint("hip_copy", "S", hip.proximal, hip.distal, hip.constraints),))
+    duplicated = eqx.tree_at(
+        lambda m: m.joints,
+        model,
+        model.joints + (gj.Joint("hip_copy", "S", hip.proximal, hip.distal, hip.constraints),),
+    )
     assert duplicated.n_constraints == model.n_constraints + 3
-    kkt = gj.solve(duplicated, trial, method="kkt")
+    kkt = gj.solve(duplicated, trial, KKT)
     assert not bool(np.any(kkt.converged))  # a singular KKT matrix
-    sol = gj.solve(duplicated, trial)  # auto: per-frame fallback
+    sol = gj.solve(duplicated, trial)  # the default: per-frame fallback
     assert bool(np.all(sol.converged)), sol.report()
     assert bool(np.all(sol.used_fallback))
     assert float(np.max(sol.constraint_residual)) <= 1e-10
@@ -146,7 +166,7 @@ def test_missing_markers_get_zero_weight_and_are_reported():
 
 def test_not_converged_is_reported_not_hidden():
     model, trial, _ = gj.synthetic.walking_trial(joints="UHS", n_frames=10, noise_mm=2.0, sta_mm=10.0)
-    sol = gj.solve(model, trial, gj.SolverSettings(method="kkt", max_steps=1))
+    sol = gj.solve(model, trial, gj.Solver(method=gj.KKTNewton(max_steps=1), fallback=()))
     assert np.all(np.asarray(sol.result) == NOT_CONVERGED)
     assert not bool(np.any(sol.converged))
     assert "not converged" in sol.report()
@@ -160,10 +180,15 @@ def test_bad_input_gives_clear_errors():
     with pytest.raises(ValueError, match="millimetres"):
         gj.solve(model, markers * 1000)
     renamed = gj.Trial(markers, tuple("X" + x if x == "RTOE" else x for x in model.marker_labels), trial.rate)
-    with pytest.raises(KeyError, match="RTOE"):
-        gj.solve(model, renamed)
-    with pytest.raises(ValueError, match="unknown method"):
-        gj.SolverSettings(method="newton")
+    with pytest.warns(gj.MissingMarkersWarning, match="RTOE"):  # a marker the trial lacks is missing
+        sol = gj.solve(model, renamed)
+    assert bool(np.all(sol.converged)) and bool(
+        np.all(np.isnan(np.asarray(sol.marker_residual)[:, model.marker_labels.index("RTOE")]))
+    )
+    with pytest.raises(gj.InputError, match="unknown batching"):
+        gj.KKTNewton(batching="parallel")
+    with pytest.raises(gj.InputError, match="Solver.method"):
+        gj.Solver(method="kkt")
     with pytest.raises(ValueError, match="q_init"):
         gj.solve(model, trial, q_init=np.zeros((5, 4)))
     with pytest.raises(ValueError, match="joint model"):

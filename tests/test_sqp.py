@@ -11,10 +11,12 @@ import numpy as np
 import pytest
 
 import gojax as gj
-from gojax.solver import _sqp as sqp
-from gojax.solver import initial_guess
 from gojax.model._model import _frame_markers
-from gojax.solver import NOT_CONVERGED, SUCCESS
+from gojax.solver import NOT_CONVERGED, SUCCESS, initial_guess
+from gojax.solver import _sqp as sqp
+
+KKT = gj.Solver(method=gj.KKTNewton(), fallback=())
+SQP = gj.Solver(fallback=())
 
 # SSS, USS and SHS go through the fast path in test_solver.py too (exact recovery, agreement
 # of every method); here they are slow extras, so that the default suite stays under 15 min.
@@ -26,8 +28,8 @@ ALL_MODELS = [pytest.param(j, marks=pytest.mark.slow) if j in _COVERED else j fo
 def test_sqp_reaches_the_kkt_solution(joints):
     """Same optimum as Newton on the KKT conditions, multipliers included, on noisy data."""
     model, trial, _ = gj.synthetic.walking_trial(joints=joints, n_frames=120, noise_mm=1.0, sta_mm=5.0, seed=1)
-    ref = gj.solve(model, trial, method="kkt")
-    sol = gj.solve(model, trial, method="sqp")
+    ref = gj.solve(model, trial, KKT)
+    sol = gj.solve(model, trial, SQP)
     assert bool(np.all(ref.converged)), ref.report()
     assert bool(np.all(sol.converged)), sol.report()
     assert float(np.max(sol.constraint_residual)) <= 1e-10
@@ -38,7 +40,7 @@ def test_sqp_reaches_the_kkt_solution(joints):
     assert int(np.max(sol.steps)) <= 12
 
 
-@functools.lru_cache(maxsize=None)  # one synthetic trial per model for the tests below (jax arrays: immutable)
+@functools.cache  # one synthetic trial per model for the tests below (jax arrays: immutable)
 def _frame(joints="PPS", frame=37, seed=0):
     model, trial, _ = gj.synthetic.walking_trial(joints=joints, n_frames=60, noise_mm=2.0, sta_mm=10.0, seed=seed)
     m = jnp.asarray(trial.select(model.marker_labels))[frame : frame + 1]
@@ -119,9 +121,10 @@ def test_constant_derivative_jacobian_equals_autodiff_at_every_iterate(joints):
     model, q, _, _ = _frame(joints)
     q = q + 0.05 * jnp.asarray(np.random.default_rng(2).normal(size=q.shape))
     c = q[..., 3:6] + 0.01
-    fast = sqp._group_jacobians(model, q, c)
-    generic = sqp._group_jacobians(model, q, c, [dataclasses.replace(g, phi0=None, J0=None, H0=None)
-                                                 for g in sqp._joint_groups(model)])
+    fast = sqp.group_jacobians(model, q, c)
+    generic = sqp.group_jacobians(
+        model, q, c, [dataclasses.replace(g, phi0=None, J0=None, H0=None) for g in sqp.joint_groups(model)]
+    )
     assert len(fast) == len(generic) >= 2
     for (pa, Ja, sa, ra), (pb, Jb, sb, rb) in zip(fast, generic):
         assert sa == sb and np.array_equal(ra, rb)
@@ -146,13 +149,13 @@ def test_moves_keep_segments_rigid_and_projection_restores_them():
     np.testing.assert_allclose(np.asarray(sqp.project_to_rigid(model, fixed)), np.asarray(fixed), atol=1e-14)
 
 
-def test_auto_falls_back_only_for_the_frames_that_need_it():
+def test_the_fallback_runs_only_for_the_frames_that_need_it():
     model, trial, _ = gj.synthetic.walking_trial(joints="UHS", n_frames=20, noise_mm=2.0, sta_mm=10.0, seed=3)
-    ref = gj.solve(model, trial, method="kkt")
-    crippled = gj.SolverSettings(sqp_max_steps=2)
-    fast = gj.solve(model, trial, gj.SolverSettings(method="sqp", sqp_max_steps=2))
+    ref = gj.solve(model, trial, KKT)
+    crippled = gj.Solver(method=gj.RigidSQP(max_steps=2))
+    fast = gj.solve(model, trial, gj.Solver(method=gj.RigidSQP(max_steps=2), fallback=()))
     assert np.all(np.asarray(fast.result) == NOT_CONVERGED)
-    sol = gj.solve(model, trial, crippled)  # auto: every frame goes to the KKT fallback
+    sol = gj.solve(model, trial, crippled)  # every frame goes to the KKT fallback
     assert bool(np.all(sol.converged)) and bool(np.all(sol.used_fallback)), sol.report()
     np.testing.assert_allclose(np.asarray(sol.q), np.asarray(ref.q), atol=1e-10)
     plain = gj.solve(model, trial)
@@ -160,7 +163,7 @@ def test_auto_falls_back_only_for_the_frames_that_need_it():
     assert np.all(np.asarray(plain.result) == SUCCESS)
 
 
-def test_auto_inside_jit_equals_the_eager_call():
+def test_solve_inside_jit_equals_the_eager_call():
     model, trial, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=30, noise_mm=1.0, sta_mm=5.0)
     markers = jnp.asarray(trial.select(model.marker_labels))
     eager = gj.solve(model, markers)
@@ -175,7 +178,7 @@ def test_gradient_through_the_fast_path_matches_finite_differences():
     markers = jnp.asarray(trial.select(model.marker_labels))
     probe = jnp.asarray(np.random.default_rng(1).normal(size=(4, 4, 12)))
 
-    tight = gj.SolverSettings(method="sqp", sqp_step_tol=1e-12)  # finite differences need q to ~1e-13
+    tight = gj.Solver(method=gj.RigidSQP(step_tol=1e-12), fallback=())  # finite differences need q to ~1e-13
 
     def loss(mk):
         sol = gj.solve(model, mk, tight)
@@ -187,5 +190,5 @@ def test_gradient_through_the_fast_path_matches_finite_differences():
     fd = (loss(markers + h * direction) - loss(markers - h * direction)) / (2 * h)
     assert abs(float(jnp.sum(g * direction)) - float(fd)) <= 1e-6 * max(1.0, abs(float(fd)))
     # and the same gradient as implicit differentiation at the optimistix KKT solution
-    g_kkt = jax.grad(lambda mk: jnp.sum(probe * gj.solve(model, mk, method="kkt").q))(markers)
+    g_kkt = jax.grad(lambda mk: jnp.sum(probe * gj.solve(model, mk, KKT).q))(markers)
     np.testing.assert_allclose(np.asarray(g), np.asarray(g_kkt), rtol=1e-8, atol=1e-10)

@@ -44,8 +44,19 @@ def demo(tmp_path_factory):
 
 def test_demo_writes_tables_figures_and_summary(demo):
     out, summary, text = demo
-    for name in ("table1.csv", "table1.md", "table2.csv", "table2.md", "figure1.png", "figure2.png", "figure3.png",
-                 "validation.csv", "validation.md", "validation.png", "summary.json"):
+    for name in (
+        "table1.csv",
+        "table1.md",
+        "table2.csv",
+        "table2.md",
+        "figure1.png",
+        "figure2.png",
+        "figure3.png",
+        "validation.csv",
+        "validation.md",
+        "validation.png",
+        "summary.json",
+    ):
         assert (out / name).stat().st_size > 100, name
     assert (out / "figure1.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = list(csv.reader(open(out / "table1.csv")))
@@ -86,7 +97,9 @@ def test_generating_model_recovers_the_truth_best(demo):
 
 def test_compare_models_with_a_subset_and_several_trials():
     builder = gj.synthetic.subject_model
-    trials = [gj.synthetic.walking_trial(joints="SHS", n_frames=150, noise_mm=1.0, sta_mm=5.0, seed=s)[1] for s in (1, 2)]
+    trials = [
+        gj.synthetic.walking_trial(joints="SHS", n_frames=150, noise_mm=1.0, sta_mm=5.0, seed=s)[1] for s in (1, 2)
+    ]
     comp = study.compare_models(builder, trials, models=("SSS", "SHS"))
     assert list(comp.table1) == ["SHS-SSS", "Average"]
     assert len(comp.curves) == 2  # two trials with the same name are kept apart

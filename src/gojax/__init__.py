@@ -21,9 +21,18 @@ itself, and :func:`configure` is the explicit call for process-wide settings (fl
 as JAX's default, the persistent compilation cache).
 """
 
-from . import cli, data, fitting, geometry, kinematics, model, solver, study, subject
+from . import _config, cli, data, fitting, geometry, kinematics, model, solver, study, subject
 from ._config import configure
-from ._errors import CommandLineError, Error, FittingError, InputError, MarkerSetError, SubjectError, TrialFileError
+from ._errors import (
+    CommandLineError,
+    Error,
+    FittingError,
+    InputError,
+    MarkerSetError,
+    SubjectError,
+    TrialFileError,
+    UnknownNameError,
+)
 from .data import (
     ForcePlate,
     Trial,
@@ -34,7 +43,7 @@ from .data import (
     to_standard_frame,
     write_trial_outputs,
 )
-from .fitting import CalibrationHistory, Identifiability, PathTarget, calibrate, calibrate_files, passive_path
+from .fitting import FitHistory, Identifiability, PathTarget, fit_mechanism, fit_mechanism_files, passive_path
 from .kinematics import JointKinematics, MechanismPath, joint_kinematics, mechanism_path
 from .model import (
     FOOT,
@@ -96,31 +105,104 @@ from .subject import (
     select_markers,
 )
 
-__version__ = "0.2.0"
+__version__ = _config.version()
 
 __all__ = [
     # layers
-    "geometry", "model", "solver", "kinematics", "data", "subject", "fitting", "study", "cli", "synthetic",
+    "geometry",
+    "model",
+    "solver",
+    "kinematics",
+    "data",
+    "subject",
+    "fitting",
+    "study",
+    "cli",
+    "synthetic",
     # configuration and errors
-    "configure", "Error", "InputError", "TrialFileError", "MarkerSetError", "SubjectError", "FittingError",
+    "configure",
+    "Error",
+    "InputError",
+    "UnknownNameError",
+    "TrialFileError",
+    "MarkerSetError",
+    "SubjectError",
+    "FittingError",
     "CommandLineError",
     # model
-    "Model", "JointConstraint", "Spherical", "AxisAngle", "SphereOnPlane", "Ligament", "SphereOnSphere", "Joint",
-    "JOINT_MODELS", "parse_joint_model", "build_joints", "MechanismPreset", "PRESETS", "preset",
-    "mechanism_constants", "with_mechanism_constants", "constraints", "model_markers", "marker_residuals",
-    "spherical_joint", "universal_joint", "hinge_joint", "SEGMENTS", "FOOT", "SHANK", "THIGH", "PELVIS",
+    "Model",
+    "JointConstraint",
+    "Spherical",
+    "AxisAngle",
+    "SphereOnPlane",
+    "Ligament",
+    "SphereOnSphere",
+    "Joint",
+    "JOINT_MODELS",
+    "parse_joint_model",
+    "build_joints",
+    "MechanismPreset",
+    "PRESETS",
+    "preset",
+    "mechanism_constants",
+    "with_mechanism_constants",
+    "constraints",
+    "model_markers",
+    "marker_residuals",
+    "spherical_joint",
+    "universal_joint",
+    "hinge_joint",
+    "SEGMENTS",
+    "FOOT",
+    "SHANK",
+    "THIGH",
+    "PELVIS",
     # solve
-    "solve", "Solver", "RigidSQP", "KKTNewton", "AugmentedLagrangian", "Padding", "Solution", "Timing",
-    "RESULT_NAMES", "MissingMarkersWarning", "enable_compilation_cache",
+    "solve",
+    "Solver",
+    "RigidSQP",
+    "KKTNewton",
+    "AugmentedLagrangian",
+    "Padding",
+    "Solution",
+    "Timing",
+    "RESULT_NAMES",
+    "MissingMarkersWarning",
+    "enable_compilation_cache",
     # kinematics
-    "joint_kinematics", "JointKinematics", "mechanism_path", "MechanismPath",
+    "joint_kinematics",
+    "JointKinematics",
+    "mechanism_path",
+    "MechanismPath",
     # data
-    "Trial", "load_trial", "load_force_plates", "ForcePlate", "detect_axes", "to_standard_frame",
-    "detect_heel_strikes", "write_trial_outputs",
+    "Trial",
+    "load_trial",
+    "load_force_plates",
+    "ForcePlate",
+    "detect_axes",
+    "to_standard_frame",
+    "detect_heel_strikes",
+    "write_trial_outputs",
     # subject
-    "build_model", "calibrate_static", "Calibration", "load_standard", "select_markers", "check_trial",
-    "MarkerSet", "MARKERSETS", "detect_markerset", "load_markerset", "score_centre", "sara_axis",
-    "FunctionalCentre", "FunctionalAxis",
+    "build_model",
+    "calibrate_static",
+    "Calibration",
+    "load_standard",
+    "select_markers",
+    "check_trial",
+    "MarkerSet",
+    "MARKERSETS",
+    "detect_markerset",
+    "load_markerset",
+    "score_centre",
+    "sara_axis",
+    "FunctionalCentre",
+    "FunctionalAxis",
     # fitting
-    "calibrate", "calibrate_files", "CalibrationHistory", "Identifiability", "PathTarget", "passive_path",
+    "fit_mechanism",
+    "fit_mechanism_files",
+    "FitHistory",
+    "Identifiability",
+    "PathTarget",
+    "passive_path",
 ]

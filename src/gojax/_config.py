@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 import os
 
-__all__ = ["float64", "configure"]
+__all__ = ["float64", "configure", "version"]
 
 
 def float64(fn):
@@ -64,7 +64,18 @@ def configure(
     if x64:
         jax.config.update("jax_enable_x64", True)
     if cache:
-        from .solver._cache import enable_compilation_cache
+        from ._cache import enable_compilation_cache
 
         return enable_compilation_cache(None if cache is True else cache)
     return None
+
+
+def version() -> str:
+    """The installed gojax's version (its package metadata)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as _version
+
+    try:
+        return _version("gojax")
+    except PackageNotFoundError:  # a source tree that was not installed
+        return "unknown"

@@ -6,7 +6,16 @@ raised: each frame gets a result code instead (:data:`gojax.RESULT_NAMES`).
 
 from __future__ import annotations
 
-__all__ = ["Error", "InputError", "TrialFileError", "MarkerSetError", "SubjectError", "FittingError", "CommandLineError"]
+__all__ = [
+    "Error",
+    "InputError",
+    "UnknownNameError",
+    "TrialFileError",
+    "MarkerSetError",
+    "SubjectError",
+    "FittingError",
+    "CommandLineError",
+]
 
 
 class Error(Exception):
@@ -15,6 +24,14 @@ class Error(Exception):
 
 class InputError(Error, ValueError):
     """An argument of the wrong shape, units or value (a marker array, settings, a model string)."""
+
+
+class UnknownNameError(InputError, KeyError):
+    """A name the model, trial, marker set or preset does not have (a marker label, a joint,
+    a constant); the message lists the names it has."""
+
+    def __str__(self) -> str:  # the message as written, not KeyError's quoted repr
+        return str(self.args[0]) if self.args else ""
 
 
 class TrialFileError(Error, ValueError):

@@ -45,6 +45,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..kinematics import joint_kinematics
+from ..model import segment_marker_rms
+from ..solver import NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS
+
 __all__ = [
     "ANGLE_COLUMNS",
     "DISPLACEMENT_COLUMNS",
@@ -73,7 +77,12 @@ _MOT_ANGLES = {
 
 
 #: Short names of the solver's result codes in ``summary.json``.
-OUTCOME_KEYS = {0: "converged", 1: "not_converged", 2: "nonfinite", 3: "too_few_markers"}
+OUTCOME_KEYS = {
+    SUCCESS: "converged",
+    NOT_CONVERGED: "not_converged",
+    NONFINITE: "nonfinite",
+    TOO_FEW_MARKERS: "too_few_markers",
+}
 
 
 def _fmt(x: float, digits: int = 6) -> str:
@@ -147,8 +156,16 @@ def plot_angles(path, time, angles: dict, title: str = "", label: str = "gojax")
             ax.plot(t, y, lw=1.5, label=label)
             missing = ~np.isfinite(y)
             if missing.any() and np.isfinite(y).any():
-                ax.fill_between(t, 0, 1, where=missing, transform=ax.get_xaxis_transform(), color="0.85",
-                                label="not solved", step="mid")
+                ax.fill_between(
+                    t,
+                    0,
+                    1,
+                    where=missing,
+                    transform=ax.get_xaxis_transform(),
+                    color="0.85",
+                    label="not solved",
+                    step="mid",
+                )
             ax.ticklabel_format(axis="y", useOffset=False)
             fin = y[np.isfinite(y)]
             if fin.size and np.ptp(fin) < 2.0:  # a locked angle: show it flat, not its rounding noise
@@ -185,12 +202,29 @@ def _num(x):
     return x if math.isfinite(x) else None
 
 
-def summarise(model, trial, sol, *, timing: dict | None = None, calibration=None, gaps: dict | None = None,
-              extra: dict | None = None) -> dict:
-    """The ``summary.json`` content of a solved trial (JSON-friendly; NaN as null)."""
-    from ..model._model import segment_marker_rms
-    from ..solver import RESULT_NAMES, SUCCESS
+def summarise(
+    model,
+    trial,
+    sol,
+    *,
+    timing: dict | None = None,
+    calibration=None,
+    gaps: dict | None = None,
+    extra: dict | None = None,
+) -> dict:
+    """The ``summary.json`` content of a solved trial (JSON-friendly; NaN as null).
 
+    Args:
+        model: the solved :class:`~gojax.Model`.
+        trial: the solved :class:`Trial`.
+        sol: its :class:`~gojax.Solution`.
+        timing: ``{"solve_seconds": s, "compile_seconds": s}`` and optionally ``"staged"``
+            (from :attr:`Solution.timing <gojax.Solution.timing>`); None leaves them null.
+        calibration: an object whose ``info()`` is written under ``"calibration"``.
+        gaps: the marker gaps of the trial (``frames_with_missing_markers``, ``missing_frames``,
+            ``longest_gap_frames``, ``segment_short_frames``).
+        extra: more keys, written last.
+    """
     res = np.asarray(sol.result)
     F = int(res.size)
     mr = np.asarray(sol.marker_residual)
@@ -206,7 +240,10 @@ def summarise(model, trial, sol, *, timing: dict | None = None, calibration=None
         fr = np.flatnonzero(res == code)
         if fr.size:
             outcomes[OUTCOME_KEYS.get(code, str(code))] = {
-                "code": int(code), "count": int(fr.size), "frames": _ranges(fr) if code != SUCCESS else None, "meaning": meaning,
+                "code": int(code),
+                "count": int(fr.size),
+                "frames": _ranges(fr) if code != SUCCESS else None,
+                "meaning": meaning,
             }
     time = np.asarray(trial.time if hasattr(trial, "time") else np.arange(F), float)
     out = {
@@ -244,11 +281,10 @@ def summarise(model, trial, sol, *, timing: dict | None = None, calibration=None
     return out
 
 
-def write_trial_outputs(out_dir, model, trial, sol, kin=None, summary: dict | None = None, *, plot: bool = True) -> dict:
+def write_trial_outputs(
+    out_dir, model, trial, sol, kin=None, summary: dict | None = None, *, plot: bool = True
+) -> dict:
     """Write every result file of one solved trial into ``out_dir`` (created); returns name -> path."""
-    from ..kinematics._jcs import joint_kinematics
-    from ..solver import RESULT_NAMES, SUCCESS
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if kin is None:
@@ -270,8 +306,10 @@ def write_trial_outputs(out_dir, model, trial, sol, kin=None, summary: dict | No
         cr = np.asarray(sol.constraint_residual)
         for k in range(len(res)):
             status = RESULT_NAMES.get(int(res[k]), "unknown").split(" (")[0].replace(",", ";")
-            f.write(f"{time[k]:.6f},{int(res[k])},{status},{'' if not np.isfinite(cr[k]) else f'{cr[k]:.3e}'},"
-                    f"{_fmt(rms[k], 3)},{int(vis[k])}\n")
+            f.write(
+                f"{time[k]:.6f},{int(res[k])},{status},{'' if not np.isfinite(cr[k]) else f'{cr[k]:.3e}'},"
+                f"{_fmt(rms[k], 3)},{int(vis[k])}\n"
+            )
     paths["frames.csv"] = out / "frames.csv"
     np.savez_compressed(
         out / "q.npz",
@@ -287,10 +325,15 @@ def write_trial_outputs(out_dir, model, trial, sol, kin=None, summary: dict | No
     s = "r" if model.side == "right" else "l"
     mot = {f"{_MOT_ANGLES[c][0]}_{s}": _MOT_ANGLES[c][1] * angles[c] for c in ANGLE_COLUMNS}
     mot.update({f"{c}_{s}": 1e-3 * disps[c] for c in DISPLACEMENT_COLUMNS})
-    paths["kinematics.mot"] = write_mot(out / "kinematics.mot", time, mot, name=f"gojax {model.joint_model} {getattr(trial, 'name', '')}")
+    paths["kinematics.mot"] = write_mot(
+        out / "kinematics.mot", time, mot, name=f"gojax {model.joint_model} {getattr(trial, 'name', '')}"
+    )
     if plot:
         paths["angles.png"] = plot_angles(
-            out / "angles.png", time, angles, title=f"{getattr(trial, 'name', '')}: {model.joint_model} model, {model.side} limb",
+            out / "angles.png",
+            time,
+            angles,
+            title=f"{getattr(trial, 'name', '')}: {model.joint_model} model, {model.side} limb",
             label=f"gojax {model.joint_model}",
         )
     if summary is not None:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import jax
 import numpy as np
+
+from .._errors import InputError, UnknownNameError
 
 __all__ = ["Trial"]
 
@@ -33,15 +34,15 @@ class Trial:
     def __post_init__(self):
         markers = np.asarray(self.markers, dtype=float)
         if markers.ndim != 3 or markers.shape[-1] != 3:
-            raise ValueError(f"Trial markers must have shape [frames, markers, 3], got {markers.shape}")
+            raise InputError(f"Trial markers must have shape [frames, markers, 3], got {markers.shape}")
         labels = tuple(str(x) for x in self.labels)
         if len(labels) != markers.shape[1]:
-            raise ValueError(f"{len(labels)} labels for {markers.shape[1]} markers")
+            raise InputError(f"{len(labels)} labels for {markers.shape[1]} markers")
         dup = sorted({x for x in labels if labels.count(x) > 1})
         if dup:
-            raise ValueError(f"duplicate marker labels {dup}")
+            raise InputError(f"duplicate marker labels {dup}")
         if not (np.isfinite(self.rate) and self.rate > 0):
-            raise ValueError(f"rate must be a positive number of Hz, got {self.rate}")
+            raise InputError(f"rate must be a positive number of Hz, got {self.rate}")
         object.__setattr__(self, "markers", markers)
         object.__setattr__(self, "labels", labels)
         if self.time is None:
@@ -49,7 +50,7 @@ class Trial:
         else:
             t = np.asarray(self.time, dtype=float)
             if t.shape != (markers.shape[0],):
-                raise ValueError(f"time must have shape ({markers.shape[0]},), got {t.shape}")
+                raise InputError(f"time must have shape ({markers.shape[0]},), got {t.shape}")
             object.__setattr__(self, "time", t)
 
     @property
@@ -60,7 +61,7 @@ class Trial:
         """Markers ``[F, len(labels), 3]`` in the given label order; KeyError naming the missing ones."""
         missing = [x for x in labels if x not in self.labels]
         if missing:
-            raise KeyError(
+            raise UnknownNameError(
                 f"trial {self.name!r} lacks the marker labels {missing}; it has {list(self.labels)}. "
                 "Rename them in the file, map them with a marker set, or drop them from the model."
             )
@@ -71,5 +72,3 @@ class Trial:
         """A copy holding frames ``start:stop``."""
         sl = slice(start, stop)
         return Trial(self.markers[sl], self.labels, self.rate, self.time[sl], dict(self.events), self.name)
-
-

@@ -19,8 +19,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from . import _natural as natural
 from .._config import float64
+from .._errors import InputError
+from . import _natural as natural
 
 __all__ = ["b_matrix", "segment_frame", "frame_to_natural", "natural_to_frame"]
 
@@ -48,7 +49,7 @@ def b_matrix(length, alpha, beta, gamma, kind: str = "uv") -> Float[Array, "*bat
         v2 = jnp.sqrt(1.0 - cg**2 - v3**2)
         rows = [[one, L * cg, cb], [zero, L * v2, zero], [zero, L * v3, sb]]
     else:
-        raise ValueError(f"unknown frame kind {kind!r}; expected one of {KINDS}")
+        raise InputError(f"unknown frame kind {kind!r}; expected one of {KINDS}")
     return jnp.stack([jnp.stack([jnp.broadcast_to(x, zero.shape) for x in r], -1) for r in rows], -2)
 
 

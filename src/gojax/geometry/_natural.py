@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 from jaxtyping import Array, Float
+
 from .._config import float64
 
 __all__ = [

@@ -1,7 +1,25 @@
-"""Joint coordinate systems, joint angles and displacements, passive paths of mechanisms.
-"""
+"""Joint coordinate systems, joint angles and displacements, passive paths of mechanisms."""
 
-from ._jcs import JointKinematics, joint_kinematics, joint_angles_displacements, joint_matrix, ANGLE_NAMES, DISPLACEMENT_NAMES
-from ._passive import MechanismPath, mechanism_path, reference_pose, relative_motion_jacobian, path_transforms
+from ._jcs import (
+    ANGLE_NAMES,
+    DISPLACEMENT_NAMES,
+    JointKinematics,
+    joint_angles_displacements,
+    joint_kinematics,
+    joint_matrix,
+)
+from ._passive import MechanismPath, mechanism_path, path_transforms, reference_pose, relative_motion_jacobian
 
-__all__ = ['JointKinematics', 'joint_kinematics', 'joint_angles_displacements', 'joint_matrix', 'ANGLE_NAMES', 'DISPLACEMENT_NAMES', 'MechanismPath', 'mechanism_path', 'reference_pose', 'relative_motion_jacobian', 'path_transforms']
+__all__ = [
+    "JointKinematics",
+    "joint_kinematics",
+    "joint_angles_displacements",
+    "joint_matrix",
+    "ANGLE_NAMES",
+    "DISPLACEMENT_NAMES",
+    "MechanismPath",
+    "mechanism_path",
+    "reference_pose",
+    "relative_motion_jacobian",
+    "path_transforms",
+]

@@ -33,16 +33,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..geometry import _frames as frames
-from ..model._model import FOOT, Model
 from .._config import float64
+from ..geometry import _frames as frames
+from ..model._model import Model
 
-__all__ = ["JointKinematics", "joint_kinematics", "joint_angles_displacements", "joint_matrix", "ANGLE_NAMES", "DISPLACEMENT_NAMES"]
+__all__ = [
+    "JointKinematics",
+    "joint_kinematics",
+    "joint_angles_displacements",
+    "joint_matrix",
+    "ANGLE_NAMES",
+    "DISPLACEMENT_NAMES",
+]
 
 ANGLE_NAMES = ("FE", "AA", "IER")
 DISPLACEMENT_NAMES = ("LM", "AP", "PD")
@@ -104,8 +110,8 @@ def _unit(x):
     return x / jnp.linalg.norm(x, axis=-1, keepdims=True)
 
 
-def _joint(q, proximal: int, distal: int, is_ankle: bool):
-    kind = "uw" if is_ankle else "uv"
+def _joint(q, proximal: int, distal: int, is_ankle: bool, foot_frame: bool):
+    kind = "uw" if foot_frame else "uv"
     R, d = joint_matrix(q[..., proximal, :], q[..., distal, :], kind)
     e1 = jnp.broadcast_to(jnp.array([0.0, 0.0, 1.0]), d.shape)
     if is_ankle:
@@ -127,13 +133,13 @@ def _joint(q, proximal: int, distal: int, is_ankle: bool):
 @float64
 def joint_angles_displacements(model: Model, joint, q: Float[Array, "*batch S 12"]):
     """Angles (degrees) and displacements (mm) of one joint of ``model`` (a
-    :class:`~gojax.joints.Joint` or its name) at ``q``, with the clinical signs of the
+    :class:`~gojax.Joint` or its name) at ``q``, with the clinical signs of the
     module docstring; hip displacements are *not* made relative to their mean here."""
     j = model.joint(joint) if isinstance(joint, str) else joint
-    a, d = _joint(q, j.proximal, j.distal, j.distal == FOOT)
-    sign_a = jnp.array([-1.0 if j.name == "knee" else 1.0, 1.0, 1.0])
+    a, d = _joint(q, j.proximal, j.distal, j.role == "ankle", model.kind_of(j.distal) == "foot")
+    sign_a = jnp.array([-1.0 if j.role == "knee" else 1.0, 1.0, 1.0])
     sign_d = jnp.array([1.0, 1.0, 1.0])
-    if model.side == "left":
+    if model.side_of(j.distal) == "left":
         sign_a = sign_a * jnp.array([1.0, -1.0, -1.0])
         sign_d = sign_d * jnp.array([-1.0, 1.0, 1.0])
     return a * sign_a, d * sign_d
@@ -152,7 +158,7 @@ def joint_kinematics(model: Model, q: Float[Array, "*batch S 12"]) -> JointKinem
     angles, disps = {}, {}
     for j in model.joints:
         a, d = joint_angles_displacements(model, j, q)
-        if j.name == "hip":
+        if j.role == "hip":
             d = d - jnp.nanmean(d.reshape(-1, 3), axis=0)
         angles[j.name] = a
         disps[j.name] = d

@@ -16,12 +16,12 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from ..geometry import _frames as frames
-
-from ..geometry import _natural as natural
-from ._jcs import joint_angles_displacements
-from ..model._model import FOOT, Model
 from .._config import float64
+from .._errors import InputError
+from ..geometry import _frames as frames
+from ..geometry import _natural as natural
+from ..model._model import Model
+from ._jcs import joint_angles_displacements
 
 __all__ = ["MechanismPath", "mechanism_path", "reference_pose", "relative_motion_jacobian", "path_transforms"]
 
@@ -55,7 +55,7 @@ def reference_pose(model: Model, joint: str) -> jnp.ndarray:
     qs = []
     for s in range(model.n_segments):
         L, a, b, g = model.length[s], model.alpha[s], model.beta[s], model.gamma[s]
-        if s == FOOT:
+        if model.kind_of(s) == "foot":
             R = jnp.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # Buw axes of a neutral foot
             B = R @ frames.b_matrix(L, a, b, g, "uw")
         else:
@@ -74,7 +74,9 @@ def reference_pose(model: Model, joint: str) -> jnp.ndarray:
 def _equations(model, j, q_base, target_deg):
     def fn(x, args):
         q = q_base.at[j.distal].set(x)
-        rigid = natural.rigid_body_constraints(x, model.length[j.distal], model.alpha[j.distal], model.beta[j.distal], model.gamma[j.distal])
+        rigid = natural.rigid_body_constraints(
+            x, model.length[j.distal], model.alpha[j.distal], model.beta[j.distal], model.gamma[j.distal]
+        )
         fe = joint_angles_displacements(model, j, q)[0][0]
         return jnp.concatenate([rigid, j(q), jnp.atleast_1d((fe - args) / 57.29577951308232)])
 
@@ -149,18 +151,18 @@ def mechanism_path(model: Model, joint: str, flexion_deg) -> MechanismPath:
     sign of :mod:`gojax.kinematics`: knee flexion +, ankle dorsiflexion +)."""
     j = model.joint(joint)
     if j.n_equations != 5:
-        raise ValueError(
+        raise InputError(
             f"the {joint} of this model has {j.n_equations} equations; a passive path needs a 1-DoF "
             "mechanism (5 equations), such as a P joint"
         )
     target = np.atleast_1d(np.asarray(flexion_deg, dtype=float))
     if target.ndim != 1 or not np.all(np.isfinite(target)):
-        raise ValueError("flexion_deg must be a finite angle or 1-D array of angles in degrees")
+        raise InputError("flexion_deg must be a finite angle or 1-D array of angles in degrees")
     # assemble the mechanism at its reference flexion (the reference pose is exact for presets)
     x0, res0, fe0 = _reference_flexion(model, joint)
     fe0 = float(fe0)
     if not float(res0) < 1e-9:
-        raise ValueError(
+        raise InputError(
             f"the {joint} mechanism cannot be assembled near its reference pose (max residual {float(res0):.2e}): "
             f"check its constants with gj.mechanism_constants(model, {joint!r})"
         )
@@ -189,7 +191,7 @@ def path_transforms(model: Model, joint: str, q_static, flexion_deg):
     path = mechanism_path(model, joint, flexion_deg)
     if not np.all(path.converged):
         bad = path.flexion[~path.converged]
-        raise ValueError(f"the {joint} mechanism has no passive pose at flexion {bad[:5]} degrees")
+        raise InputError(f"the {joint} mechanism has no passive pose at flexion {bad[:5]} degrees")
     q_static = np.asarray(q_static, float)
     R0, _ = frames.segment_frame(jnp.asarray(q_static[j.proximal]), "uv")
     R0, o0 = np.asarray(R0), q_static[j.proximal, 6:9]

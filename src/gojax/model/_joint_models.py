@@ -4,23 +4,24 @@
 (knee: Feikes et al. 2003 by default; ankle: the seed's equation (6) default geometry).
 The hip is always spherical. A custom choice is a mapping ``{"ankle": ..., "knee": ...,
 "hip": ...}`` whose values are letters, preset names, :class:`MechanismPreset` objects
-or ready :class:`~gojax.joints.Joint` objects.
+or ready :class:`~gojax.Joint` objects.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 
 import jax.numpy as jnp
 import numpy as np
 
-from ..geometry import _natural as natural
-import dataclasses
-
-from ._primitives import Joint, Spherical
-from ._mechanisms import DEFAULT_PRESETS, PRESETS, REFERENCE_SHANK_LENGTH, MechanismPreset, mechanism_joint
-from ._model import FOOT, PELVIS, SHANK, THIGH, hinge_joint, spherical_joint, universal_joint
 from .._config import float64
+from .._errors import InputError
+from ..geometry import _natural as natural
+from ._mechanisms import mechanism_joint
+from ._model import FOOT, PELVIS, SHANK, THIGH, Model, hinge_joint, spherical_joint, universal_joint
+from ._presets import DEFAULT_PRESETS, PRESETS, REFERENCE_SHANK_LENGTH, MechanismPreset
+from ._primitives import Joint, Spherical
 
 __all__ = ["JOINT_MODELS", "parse_joint_model", "build_joints", "spherical_version"]
 
@@ -37,21 +38,21 @@ def parse_joint_model(joints) -> dict:
     if isinstance(joints, Mapping):
         unknown = sorted(set(joints) - set(_ALLOWED))
         if unknown:
-            raise ValueError(f"unknown joints {unknown}: a lower-limb model has 'ankle', 'knee' and 'hip'")
+            raise InputError(f"unknown joints {unknown}: a lower-limb model has 'ankle', 'knee' and 'hip'")
         out = {"ankle": "S", "knee": "S", "hip": "S", **joints}
         for k, v in out.items():
             if isinstance(v, str) and len(v) == 1 and v.upper() not in _ALLOWED[k]:
-                raise ValueError(f"the {k} cannot be {v!r}; allowed letters: {', '.join(_ALLOWED[k])}")
+                raise InputError(f"the {k} cannot be {v!r}; allowed letters: {', '.join(_ALLOWED[k])}")
             if isinstance(v, str) and len(v) > 1 and v not in PRESETS:
-                raise ValueError(f"unknown mechanism preset {v!r} for the {k}; available: {sorted(PRESETS)}")
+                raise InputError(f"unknown mechanism preset {v!r} for the {k}; available: {sorted(PRESETS)}")
         return {k: (v.upper() if isinstance(v, str) and len(v) == 1 else v) for k, v in out.items()}
     if not isinstance(joints, str) or len(joints) != 3:
-        raise ValueError(
+        raise InputError(
             f"joints must be a 3-letter joint model (ankle, knee, hip) such as 'PPS', or a mapping; got {joints!r}"
         )
     ankle, knee, hip = joints.upper()
     if ankle not in _ALLOWED["ankle"] or knee not in _ALLOWED["knee"] or hip != "S":
-        raise ValueError(
+        raise InputError(
             f"unsupported joint model {joints!r}: the ankle is S, U or P, the knee S, H or P and the hip S "
             f"(the paper's models are {', '.join(JOINT_MODELS)})"
         )
@@ -89,12 +90,12 @@ def build_joints(joints, q_ref, hip_centre, side: str = "right", subtalar_axis=N
             out.append(spherical_joint(name, prox, dist, q_ref, centre=centre))
         elif k == "U":
             if subtalar_axis is None:
-                raise ValueError("a universal ankle needs the subtalar axis of the foot (subtalar_axis)")
+                raise InputError("a universal ankle needs the subtalar axis of the foot (subtalar_axis)")
             out.append(universal_joint(name, prox, dist, q_ref, np.asarray(subtalar_axis, float)))
         elif k == "H":
             out.append(hinge_joint(name, prox, dist, q_ref))
         else:  # pragma: no cover - parse_joint_model guards this
-            raise ValueError(f"cannot build a {k!r} {name}")
+            raise InputError(f"cannot build a {k!r} {name}")
     return tuple(out)
 
 
@@ -105,10 +106,21 @@ def spherical_version(model: Model) -> Model:
     are shared, used as the first stage of :func:`gojax.solve` for models with a parallel mechanism."""
     joints = []
     for j in model.joints:
-        if j.name == "hip" or j.kind == "S":
+        if j.role == "hip" or j.kind == "S":
             joints.append(j)
             continue
-        s = Spherical(proximal=j.proximal, distal=j.distal, proximal_point=natural.DISTAL, distal_point=natural.PROXIMAL)
-        joints.append(Joint(name=j.name, kind="S", proximal=j.proximal, distal=j.distal, constraints=(s,), names=("centre",)))
+        s = Spherical(
+            proximal=j.proximal, distal=j.distal, proximal_point=natural.DISTAL, distal_point=natural.PROXIMAL
+        )
+        joints.append(
+            Joint(
+                name=j.name,
+                kind="S",
+                proximal=j.proximal,
+                distal=j.distal,
+                constraints=(s,),
+                names=("centre",),
+                anatomy=j.anatomy,
+            )
+        )
     return dataclasses.replace(model, joints=tuple(joints))
-

@@ -17,9 +17,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._config import float64
+from .._errors import InputError, UnknownNameError
 from ..geometry import _natural as natural
 from ._primitives import AxisAngle, Joint, Spherical
-from .._config import float64
 
 __all__ = [
     "Model",
@@ -42,7 +43,14 @@ FOOT, SHANK, THIGH, PELVIS = range(4)
 
 
 class Model(eqx.Module):
-    """A multibody kinematic model of the lower limb in natural coordinates.
+    """A multibody kinematic model in natural coordinates: a tree of segments and the
+    joints between them, as data.
+
+    Every segment is a row of ``q[..., i, :]`` with its shape and markers; every joint names
+    its proximal and distal segment by index and carries its constraints. Nothing in the
+    solver or the kinematics assumes a chain or a segment count: a second leg, a toe or a
+    trunk is a longer description. The seed's single lower limb is
+    ``segment_names = ("foot", "shank", "thigh", "pelvis")`` with ankle, knee and hip.
 
     Attributes:
         segment_names: names of the segments, in the order of ``q[..., i, :]``.
@@ -52,7 +60,12 @@ class Model(eqx.Module):
         marker_coords: ``[M, 3]`` natural coordinates of every marker in its segment.
         marker_weights: ``[M]`` weights of the least-squares objective (1 by default).
         joints: the joints, each a tuple of constraints.
-        side: "right" or "left" (the JCS sign conventions depend on it).
+        side: "right" or "left": the side of every segment that ``segment_sides`` does not name.
+        segment_kinds: the anatomical kind of every segment ("foot", "shank", "thigh",
+            "pelvis", ...; it chooses the segment's JCS frame: Buw for a foot, Buv
+            otherwise); empty: the segment names.
+        segment_sides: "right", "left" or "" (a midline segment) per segment; empty: ``side``
+            for every segment. The JCS signs of a joint follow its distal segment's side.
     """
 
     segment_names: tuple[str, ...] = eqx.field(static=True)
@@ -66,6 +79,40 @@ class Model(eqx.Module):
     marker_weights: Float[Array, " M"]
     joints: tuple[Joint, ...]
     side: str = eqx.field(static=True, default="right")
+    segment_kinds: tuple[str, ...] = eqx.field(static=True, default=())
+    segment_sides: tuple[str, ...] = eqx.field(static=True, default=())
+
+    def __check_init__(self):
+        S = len(self.segment_names)
+        for what, v in (("segment_kinds", self.segment_kinds), ("segment_sides", self.segment_sides)):
+            if v and len(v) != S:
+                raise InputError(f"Model.{what} has {len(v)} entries for {S} segments")
+        for j in self.joints:
+            if not (0 <= j.proximal < S and 0 <= j.distal < S) or j.proximal == j.distal:
+                raise InputError(f"joint {j.name!r} links segments {j.proximal} and {j.distal} of a {S}-segment model")
+
+    @classmethod
+    def lower_limb(
+        cls, geometry, marker_labels, marker_segment, marker_coords, joints, *, side: str = "right", marker_weights=None
+    ) -> Model:
+        """The seed's single lower limb (foot, shank, thigh, pelvis) from segment shapes
+        ``geometry = (L [4] m, alpha [4], beta [4], gamma [4] rad)``, the markers (labels,
+        segment indices, natural coordinates ``[M, 3]``; weights 1 by default) and the joints."""
+        L, a, b, g = (jnp.asarray(x, dtype=float) for x in geometry)
+        w = jnp.ones(len(marker_labels)) if marker_weights is None else jnp.asarray(marker_weights, dtype=float)
+        return cls(
+            segment_names=SEGMENTS, length=L, alpha=a, beta=b, gamma=g,
+            marker_labels=tuple(marker_labels), marker_segment=tuple(int(k) for k in marker_segment),
+            marker_coords=jnp.asarray(marker_coords, dtype=float), marker_weights=w, joints=tuple(joints), side=side,
+        )  # fmt: skip
+
+    def kind_of(self, segment: int) -> str:
+        """The anatomical kind of a segment (its name where ``segment_kinds`` is empty)."""
+        return self.segment_kinds[segment] if self.segment_kinds else self.segment_names[segment]
+
+    def side_of(self, segment: int) -> str:
+        """The side of a segment: "right", "left" or "" (midline)."""
+        return self.segment_sides[segment] if self.segment_sides else self.side
 
     @property
     def n_segments(self) -> int:
@@ -87,12 +134,12 @@ class Model(eqx.Module):
         for j in self.joints:
             if j.name == name:
                 return j
-        raise KeyError(f"model has no joint {name!r}; it has {self.joint_names}")
+        raise UnknownNameError(f"model has no joint {name!r}; it has {self.joint_names}")
 
     @property
     def joint_model(self) -> str:
-        """The model string, ankle-knee-hip (e.g. "UHS")."""
-        kinds = {j.name: j.kind for j in self.joints}
+        """The model string, ankle-knee-hip (e.g. "UHS"), from the joints' anatomical roles."""
+        kinds = {j.role: j.kind for j in self.joints}
         return "".join(kinds.get(n, "?")[0] for n in ("ankle", "knee", "hip"))
 
     @property
@@ -110,14 +157,14 @@ class Model(eqx.Module):
         if isinstance(weights, dict):
             unknown = sorted(set(weights) - set(self.marker_labels))
             if unknown:
-                raise KeyError(f"unknown marker labels {unknown}; the model has {list(self.marker_labels)}")
+                raise UnknownNameError(f"unknown marker labels {unknown}; the model has {list(self.marker_labels)}")
             w = np.asarray(self.marker_weights).copy()
             for k, v in weights.items():
                 w[self.marker_labels.index(k)] = v
             weights = w
         weights = jnp.asarray(weights, dtype=float)
         if weights.shape != (self.n_markers,):
-            raise ValueError(f"weights must have shape ({self.n_markers},), got {weights.shape}")
+            raise InputError(f"weights must have shape ({self.n_markers},), got {weights.shape}")
         return eqx.tree_at(lambda m: m.marker_weights, self, weights)
 
 
@@ -126,7 +173,7 @@ def _per_frame(fn, q, *extra):
     batch = q.shape[:-2]
     flat = q.reshape((-1,) + q.shape[-2:])
     if extra:
-        extra = tuple(e.reshape((-1,) + e.shape[len(batch):]) for e in extra)
+        extra = tuple(e.reshape((-1,) + e.shape[len(batch) :]) for e in extra)
     out = jax.vmap(fn)(flat, *extra)
     return out.reshape(batch + out.shape[1:])
 
@@ -205,7 +252,9 @@ def universal_joint(name: str, proximal: int, distal: int, q_ref, distal_axis) -
     axis = jnp.asarray(distal_axis, dtype=float)
     n_axis = natural.direction_coordinates(q_ref[distal], axis / jnp.linalg.norm(axis))
     aa = _axis_angle(proximal, (0.0, 0.0, 1.0), distal, n_axis, q_ref)
-    return Joint(name=name, kind="U", proximal=proximal, distal=distal, constraints=(s, aa), names=("centre", "w_p.axis_d"))
+    return Joint(
+        name=name, kind="U", proximal=proximal, distal=distal, constraints=(s, aa), names=("centre", "w_p.axis_d")
+    )
 
 
 @float64
@@ -216,7 +265,14 @@ def hinge_joint(name: str, proximal: int, distal: int, q_ref) -> Joint:
     s = spherical_joint(name, proximal, distal, q_ref).constraints[0]
     a1 = _axis_angle(proximal, (0.0, 0.0, 1.0), distal, (0.0, 1.0, 0.0), q_ref)
     a2 = _axis_angle(proximal, (0.0, 0.0, 1.0), distal, (1.0, 0.0, 0.0), q_ref)
-    return Joint(name=name, kind="H", proximal=proximal, distal=distal, constraints=(s, a1, a2), names=("centre", "w_p.v_d", "w_p.u_d"))
+    return Joint(
+        name=name,
+        kind="H",
+        proximal=proximal,
+        distal=distal,
+        constraints=(s, a1, a2),
+        names=("centre", "w_p.v_d", "w_p.u_d"),
+    )
 
 
 @float64
@@ -231,4 +287,3 @@ def segment_marker_rms(model: Model, marker_residual) -> dict:
             x = r[:, seg == s]
             out[name] = float(1e3 * np.sqrt(np.nanmean(x**2))) if np.isfinite(x).any() else float("nan")
     return out
-

@@ -7,7 +7,7 @@ A primitive maps ``q`` of shape ``[n_segments, 12]`` to its residuals ``[k]``; i
 Jacobian comes from autodiff, so a new primitive needs only that function.
 
 Points and directions are natural coordinates in their segment (see
-:mod:`gojax.natural`): ``point(q[i], n) = rP + n1 u + n2 v + n3 w``.
+:mod:`gojax.geometry`): ``point(q[i], n) = rP + n1 u + n2 v + n3 w``.
 Units: metres for positions, lengths and radii.
 """
 
@@ -68,8 +68,8 @@ class Spherical(JointConstraint):
 
     proximal: int = eqx.field(static=True)
     distal: int = eqx.field(static=True)
-    proximal_point: Float[Array, "3"] = eqx.field(converter=_vec)
-    distal_point: Float[Array, "3"] = eqx.field(converter=_vec)
+    proximal_point: Float[Array, 3] = eqx.field(converter=_vec)
+    distal_point: Float[Array, 3] = eqx.field(converter=_vec)
     n_equations: ClassVar[int] = 3
     degree: ClassVar[int | None] = 1
 
@@ -92,8 +92,8 @@ class AxisAngle(JointConstraint):
 
     segment_a: int = eqx.field(static=True)
     segment_b: int = eqx.field(static=True)
-    direction_a: Float[Array, "3"] = eqx.field(converter=_vec)
-    direction_b: Float[Array, "3"] = eqx.field(converter=_vec)
+    direction_a: Float[Array, 3] = eqx.field(converter=_vec)
+    direction_b: Float[Array, 3] = eqx.field(converter=_vec)
     value: Float[Array, ""] = eqx.field(converter=_vec)
     n_equations: ClassVar[int] = 1
     degree: ClassVar[int | None] = 2
@@ -118,9 +118,9 @@ class SphereOnPlane(JointConstraint):
 
     sphere_segment: int = eqx.field(static=True)
     plane_segment: int = eqx.field(static=True)
-    centre: Float[Array, "3"] = eqx.field(converter=_vec)
-    plane_point: Float[Array, "3"] = eqx.field(converter=_vec)
-    normal: Float[Array, "3"] = eqx.field(converter=_vec)
+    centre: Float[Array, 3] = eqx.field(converter=_vec)
+    plane_point: Float[Array, 3] = eqx.field(converter=_vec)
+    normal: Float[Array, 3] = eqx.field(converter=_vec)
     radius: Float[Array, ""] = eqx.field(converter=_vec)
     n_equations: ClassVar[int] = 1
     degree: ClassVar[int | None] = 2
@@ -141,8 +141,8 @@ class Ligament(JointConstraint):
 
     origin_segment: int = eqx.field(static=True)
     insertion_segment: int = eqx.field(static=True)
-    origin: Float[Array, "3"] = eqx.field(converter=_vec)
-    insertion: Float[Array, "3"] = eqx.field(converter=_vec)
+    origin: Float[Array, 3] = eqx.field(converter=_vec)
+    insertion: Float[Array, 3] = eqx.field(converter=_vec)
     length: Float[Array, ""] = eqx.field(converter=_vec)
     n_equations: ClassVar[int] = 1
     degree: ClassVar[int | None] = 2
@@ -166,8 +166,8 @@ class SphereOnSphere(JointConstraint):
 
     segment_a: int = eqx.field(static=True)
     segment_b: int = eqx.field(static=True)
-    centre_a: Float[Array, "3"] = eqx.field(converter=_vec)
-    centre_b: Float[Array, "3"] = eqx.field(converter=_vec)
+    centre_a: Float[Array, 3] = eqx.field(converter=_vec)
+    centre_b: Float[Array, 3] = eqx.field(converter=_vec)
     radius_a: Float[Array, ""] = eqx.field(converter=_vec)
     radius_b: Float[Array, ""] = eqx.field(converter=_vec)
     internal: bool = eqx.field(static=True, default=False)
@@ -186,10 +186,13 @@ class SphereOnSphere(JointConstraint):
 
 
 class Joint(eqx.Module):
-    """A named joint between a proximal and a distal segment.
+    """A named joint between a proximal and a distal segment (indices into the model's
+    segments).
 
     ``kind`` is the model letter ("S", "U", "H", "P") or "custom"; ``constraints``
-    is any tuple of :class:`JointConstraint` (named in ``names``).
+    is any tuple of :class:`JointConstraint` (named in ``names``). ``anatomy`` is the
+    anatomical joint ("hip", "knee", "ankle"), which sets its JCS sequence and signs;
+    empty: the joint's name (so a joint named "knee" is a knee).
     """
 
     name: str = eqx.field(static=True)
@@ -198,6 +201,12 @@ class Joint(eqx.Module):
     distal: int = eqx.field(static=True)
     constraints: tuple[JointConstraint, ...]
     names: tuple[str, ...] = eqx.field(static=True, default=())
+    anatomy: str = eqx.field(static=True, default="")
+
+    @property
+    def role(self) -> str:
+        """The anatomical joint: ``anatomy``, or the name."""
+        return self.anatomy or self.name
 
     @property
     def n_equations(self) -> int:

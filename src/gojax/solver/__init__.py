@@ -3,30 +3,35 @@
 :func:`solve` is the one entry point; a :class:`Solver` says how (a method object with its
 strategy fields, the fallback methods, the staged start of parallel mechanisms, padding);
 a :class:`Solution` holds per-frame results and result codes (:data:`RESULT_NAMES`).
-Below it: marker moments, the marker-based initial guess, the rigid-segment SQP, the
-optimistix KKT-Newton and augmented-Lagrangian methods, the implicit-differentiation rule,
-padding, and JAX's persistent compilation cache.
+Below it: marker moments, the marker-based initial guess, the rigid-segment SQP and its
+joint Jacobians, the optimistix KKT-Newton and augmented-Lagrangian methods, the one
+implicit-differentiation rule, the one padding rule, and JAX's persistent compilation cache.
 """
 
-from ._cache import default_cache_dir, enable_compilation_cache, memory_maps, release_compiled_if_needed
-from ._core import solve_arrays
+from .._cache import default_cache_dir, enable_compilation_cache, memory_maps, release_compiled_if_needed
+from ._core import solve_arrays, take_where
 from ._implicit import implicit_solution
 from ._initial import MIN_MARKERS, initial_guess, initial_pose, kabsch_rotation
+from ._joint_jacobians import group_jacobians, joint_groups, joint_jacobian
 from ._markers import MissingMarkersWarning, as_marker_array
 from ._moments import MarkerMoments, marker_moments
-from ._newton import kkt_residual
+from ._newton import al_frame, batched, kkt_frame, kkt_residual
 from ._padding import frame_bucket, pad_markers, padded_model
 from ._results import NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import BATCHINGS, AugmentedLagrangian, KKTNewton, Padding, RigidSQP, Solver
 from ._solve import frame_sharding, solve
-from ._sqp import full_multipliers, joint_jacobian, marker_gradient_hessian, project_to_rigid, solve_sqp
+from ._sqp import full_multipliers, marker_gradient_hessian, project_to_rigid, solve_sqp
 
 __all__ = [
+    # the entry point, its settings and results
     "solve", "Solver", "RigidSQP", "KKTNewton", "AugmentedLagrangian", "Padding", "BATCHINGS",
     "Solution", "Timing", "RESULT_NAMES", "SUCCESS", "NOT_CONVERGED", "NONFINITE", "TOO_FEW_MARKERS",
-    "MissingMarkersWarning", "as_marker_array", "solve_arrays", "implicit_solution", "kkt_residual",
-    "frame_bucket", "padded_model", "pad_markers", "frame_sharding",
-    "MarkerMoments", "marker_moments", "MIN_MARKERS", "initial_guess", "initial_pose", "kabsch_rotation",
-    "solve_sqp", "project_to_rigid", "full_multipliers", "joint_jacobian", "marker_gradient_hessian",
+    "MissingMarkersWarning",
+    # the pieces below it
+    "as_marker_array", "solve_arrays", "take_where", "implicit_solution", "kkt_residual", "kkt_frame", "al_frame",
+    "batched", "frame_bucket", "padded_model", "pad_markers", "frame_sharding", "MarkerMoments", "marker_moments",
+    "MIN_MARKERS", "initial_guess", "initial_pose", "kabsch_rotation", "solve_sqp", "project_to_rigid",
+    "full_multipliers", "joint_jacobian", "joint_groups", "group_jacobians", "marker_gradient_hessian",
+    # the compilation cache and the memory-map guard
     "enable_compilation_cache", "default_cache_dir", "memory_maps", "release_compiled_if_needed",
-]
+]  # fmt: skip

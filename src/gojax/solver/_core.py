@@ -45,9 +45,16 @@ def take_where(need, first, second):
 def _run_method(model, solver: Solver, method, q0, lam0, m, weights, moments):
     if isinstance(method, RigidSQP):
         return solve_sqp(
-            model, q0, m, weights,
-            constraint_tol=solver.constraint_tol, step_tol=method.step_tol, max_steps=method.max_steps,
-            chunk_frames=method.chunk_frames, max_step=method.max_step, moments=moments,
+            model,
+            q0,
+            m,
+            weights,
+            constraint_tol=solver.constraint_tol,
+            step_tol=method.step_tol,
+            max_steps=method.max_steps,
+            chunk_frames=method.chunk_frames,
+            max_step=method.max_step,
+            moments=moments,
         )
     return batched(model, method, solver.constraint_tol, q0, lam0, m, weights)
 
@@ -109,8 +116,12 @@ def solve_arrays(
 
     ok = (code == SUCCESS) & frame_ok
     m_diff = jnp.where(visible[..., None], markers_diff, 0.0)
-    x = jnp.concatenate([jnp.where(ok[:, None, None], q, 0.0).reshape(F, -1), jnp.where(ok[:, None], lam, 0.0)], axis=-1)
-    x = jax.vmap(lambda xf, mf, wf, okf: implicit_solution(_kkt_G, xf, (differentiable, mf, wf), okf))(x, m_diff, weights, ok)
+    x = jnp.concatenate(
+        [jnp.where(ok[:, None, None], q, 0.0).reshape(F, -1), jnp.where(ok[:, None], lam, 0.0)], axis=-1
+    )
+    x = jax.vmap(lambda xf, mf, wf, okf: implicit_solution(_kkt_G, xf, (differentiable, mf, wf), okf))(
+        x, m_diff, weights, ok
+    )
     q = jnp.where(ok[:, None, None], x[:, : 12 * model.n_segments].reshape(q.shape), q)
     model = differentiable
     phi = jax.vmap(lambda qq: _frame_constraints(model, qq))(q)

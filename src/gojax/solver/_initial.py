@@ -6,7 +6,7 @@ using whichever markers are visible in that frame; the segment's calibrated natu
 coordinates then give ``Q = [R u0, t, t - R v0, R w0]``. It needs no anatomical marker,
 only three non-collinear markers of each segment.
 
-The cross-covariance comes from the marker moments (:mod:`gojax.moments`), and the
+The cross-covariance comes from the marker moments (:func:`gojax.solver.marker_moments`), and the
 rotation from the two largest singular directions of it, found by cyclic Jacobi sweeps on
 ``H^T H`` written element-wise, so that all frames and segments are rotated at once
 (LAPACK's batched SVD loops over 3x3 matrices one at a time, ten times slower here, and
@@ -20,8 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._errors import InputError
 from ..geometry import _frames as frames
-
 from ..geometry import _natural as natural
 from ..model._model import Model
 from ._moments import MarkerMoments, marker_moments
@@ -110,7 +110,9 @@ def initial_pose(model: Model, mom: MarkerMoments):
     R, sv = kabsch_rotation(H)
     pc = jnp.einsum("sij,fsj->fsi", B, mom.mean_coords)
     t = mom.measured_mean - jnp.einsum("fsij,fsj->fsi", R, pc)
-    determined = (mom.count >= MIN_MARKERS) & (sv[..., 1] > 1e-10 * jnp.maximum(sv[..., 0], 1e-300)) & (sv[..., 1] > 1e-12)
+    determined = (
+        (mom.count >= MIN_MARKERS) & (sv[..., 1] > 1e-10 * jnp.maximum(sv[..., 0], 1e-300)) & (sv[..., 1] > 1e-12)
+    )
     rot = lambda x: jnp.einsum("fsij,sj->fsi", R, x)  # noqa: E731
     q = natural.assemble(rot(B[:, :, 0]), t, t - rot(B[:, :, 1]), rot(B[:, :, 2]))
     return q, determined
@@ -133,4 +135,4 @@ def check_segments_have_markers(model: Model) -> None:
     seg = np.asarray(model.marker_segment, dtype=int)
     empty = [model.segment_names[s] for s in range(model.n_segments) if not np.any(seg == s)]
     if empty:
-        raise ValueError(f"segments {empty} have no markers in the model; each segment needs at least 3")
+        raise InputError(f"segments {empty} have no markers in the model; each segment needs at least 3")

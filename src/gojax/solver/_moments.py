@@ -4,8 +4,8 @@ For each frame and segment, the weighted markers enter the least-squares objecti
 through a few moments of their natural coordinates ``n`` and measured positions ``m``:
 the total weight ``W``, the mean ``n_bar``, and the second moments ``sum w dn dn^T`` and
 ``sum w dn m^T`` with ``dn = n - n_bar``. They give the initial pose of each segment
-(:mod:`gojax.initial`) and the gradient and Gauss-Newton Hessian of the fast solver
-(:mod:`gojax.sqp`) without touching the markers again.
+(:func:`gojax.solver.initial_pose`) and the gradient and Gauss-Newton Hessian of the fast solver
+(:class:`gojax.RigidSQP`) without touching the markers again.
 """
 
 from __future__ import annotations

@@ -20,7 +20,9 @@ def _objective(model: Model, q, m, w):
     return 0.5 * jnp.sum(w[:, None] * r**2)
 
 
-def kkt_residual(model: Model, x: Float[Array, " N"], m: Float[Array, "M 3"], w: Float[Array, " M"]) -> Float[Array, " N"]:
+def kkt_residual(
+    model: Model, x: Float[Array, " N"], m: Float[Array, "M 3"], w: Float[Array, " M"]
+) -> Float[Array, " N"]:
     """KKT conditions of one frame, ``[grad_q (f + lambda . Phi); Phi]``, with
     ``x = [q (12 S), lambda (C)]``, markers ``m`` (m) and weights ``w``."""
     S = model.n_segments

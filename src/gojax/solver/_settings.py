@@ -134,9 +134,13 @@ class Solver(eqx.Module):
 
     def __check_init__(self):
         if not isinstance(self.method, (RigidSQP, KKTNewton, AugmentedLagrangian)):
-            raise InputError(f"Solver.method must be gj.RigidSQP(), gj.KKTNewton() or gj.AugmentedLagrangian(), got {self.method!r}")
+            raise InputError(
+                f"Solver.method must be gj.RigidSQP(), gj.KKTNewton() or gj.AugmentedLagrangian(), got {self.method!r}"
+            )
         for f in self.fallback:
             if not isinstance(f, (KKTNewton, AugmentedLagrangian)):
-                raise InputError(f"Solver.fallback holds per-frame methods (gj.KKTNewton(), gj.AugmentedLagrangian()), got {f!r}")
+                raise InputError(
+                    f"Solver.fallback holds per-frame methods (gj.KKTNewton(), gj.AugmentedLagrangian()), got {f!r}"
+                )
         if self.staged not in ("auto", "always", "never"):
             raise InputError(f"Solver.staged must be 'auto', 'always' or 'never', got {self.staged!r}")

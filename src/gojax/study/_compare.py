@@ -16,13 +16,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..solver._cache import release_compiled_if_needed
-from ..model._joint_models import JOINT_MODELS
-from ..kinematics._jcs import joint_kinematics
-from ..model._model import FOOT, PELVIS, Model
-from ..solver import Solution, solve
-from ..data._trial import Trial
 from .._config import float64
+from ..data import Trial
+from ..kinematics._jcs import joint_kinematics
+from ..model._joint_models import JOINT_MODELS
+from ..model._model import FOOT, PELVIS, Model
+from ..solver import Solution, release_compiled_if_needed, solve
 
 __all__ = [
     "PAIRS",
@@ -39,8 +38,18 @@ __all__ = [
 
 #: The paper's twelve model pairs, in its order.
 PAIRS = (
-    ("USS", "SSS"), ("PSS", "SSS"), ("USS", "PSS"), ("SPS", "PPS"), ("SHS", "SSS"), ("SPS", "SSS"),
-    ("SHS", "SPS"), ("PSS", "PPS"), ("UHS", "SSS"), ("PPS", "SSS"), ("UHS", "PPS"), ("PSS", "SPS"),
+    ("USS", "SSS"),
+    ("PSS", "SSS"),
+    ("USS", "PSS"),
+    ("SPS", "PPS"),
+    ("SHS", "SSS"),
+    ("SPS", "SSS"),
+    ("SHS", "SPS"),
+    ("PSS", "PPS"),
+    ("UHS", "SSS"),
+    ("PPS", "SSS"),
+    ("UHS", "PPS"),
+    ("PSS", "SPS"),
 )
 ANGLE_COLUMNS = tuple(f"{j}_{a}" for j in ("hip", "knee", "ankle") for a in ("FE", "AA", "IER"))
 DISPLACEMENT_COLUMNS = tuple(f"{j}_{a}" for j in ("knee", "ankle") for a in ("LM", "AP", "PD"))
@@ -198,7 +207,7 @@ def compare_models(
             return static(joints), trial
 
     else:
-        from ..subject._static import calibrate_static  # noqa: PLC0415 - optional heavy import
+        from ..subject import calibrate_static
 
         st = _as_trial(static)
 
@@ -246,11 +255,10 @@ def _curves(model: Model, sol: Solution, trial: Trial, side: str):
 def _as_trial(t):
     if isinstance(t, Trial):
         return t
-    from ..data._io import load_trial, to_standard_frame  # noqa: PLC0415
+    from ..data import load_trial, to_standard_frame  # noqa: PLC0415
 
     trial, _ = to_standard_frame(load_trial(t))
     return trial
-
 
 
 def _unique_names(trials):
@@ -292,7 +300,9 @@ def validate_models(
     the truth over the whole trial."""
     from . import synthetic  # noqa: PLC0415
 
-    true, trial, truth = synthetic.walking_trial(joints=true_model, n_frames=n_frames, noise_mm=noise_mm, sta_mm=sta_mm, seed=seed)
+    true, trial, truth = synthetic.walking_trial(
+        joints=true_model, n_frames=n_frames, noise_mm=noise_mm, sta_mm=sta_mm, seed=seed
+    )
     true_cols = joint_kinematics(true, truth.q).table()
 
     def builder(joints):
@@ -305,7 +315,10 @@ def validate_models(
         model = builder(m)
         cols = joint_kinematics(model, sol.q).table()
         ok = np.asarray(sol.converged)
-        errors[m] = {c: float(np.sqrt(np.nanmean((cols[c][ok] - true_cols[c][ok]) ** 2))) for c in ANGLE_COLUMNS + DISPLACEMENT_COLUMNS}
+        errors[m] = {
+            c: float(np.sqrt(np.nanmean((cols[c][ok] - true_cols[c][ok]) ** 2)))
+            for c in ANGLE_COLUMNS + DISPLACEMENT_COLUMNS
+        }
     strikes, _ = gait_cycles(trial, "right", truth.q)
     truth_curves = {c: normalise_to_cycle(trial.time, v, strikes)[0][:, 0] for c, v in true_cols.items()}
     return Validation(true_model, errors, comp, truth_curves)

@@ -7,16 +7,28 @@ from pathlib import Path
 
 import numpy as np
 
-from ._compare import ANGLE_COLUMNS, CYCLE, DISPLACEMENT_COLUMNS, ModelComparison, Validation
 from .._config import float64
+from ._compare import ANGLE_COLUMNS, CYCLE, DISPLACEMENT_COLUMNS, ModelComparison, Validation
 
 __all__ = ["write_tables", "write_figures", "write_validation", "markdown_table"]
 
-COLOURS = {"SSS": "#1f77b4", "USS": "#ff7f0e", "PSS": "#2ca02c", "SHS": "#d62728", "SPS": "#9467bd", "UHS": "#8c564b", "PPS": "#e377c2"}
+COLOURS = {
+    "SSS": "#1f77b4",
+    "USS": "#ff7f0e",
+    "PSS": "#2ca02c",
+    "SHS": "#d62728",
+    "SPS": "#9467bd",
+    "UHS": "#8c564b",
+    "PPS": "#e377c2",
+}
 STYLES = {"SSS": "-", "USS": "--", "PSS": "-.", "SHS": ":", "SPS": "-", "UHS": "--", "PPS": "-."}
 AXIS_LABELS = {
-    "FE": "flexion(+)/extension(-)", "AA": "adduction(+)/abduction(-)", "IER": "internal(+)/external(-) rotation",
-    "LM": "lateral(+)/medial(-)", "AP": "anterior(+)/posterior(-)", "PD": "proximal(+)/distal(-)",
+    "FE": "flexion(+)/extension(-)",
+    "AA": "adduction(+)/abduction(-)",
+    "IER": "internal(+)/external(-) rotation",
+    "LM": "lateral(+)/medial(-)",
+    "AP": "anterior(+)/posterior(-)",
+    "PD": "proximal(+)/distal(-)",
 }
 
 
@@ -89,8 +101,18 @@ def write_figures(comp: ModelComparison, out, trial: str | None = None) -> list:
     where = f"{trial}: mean of {ncyc} gait cycles ({source})" if ncyc else f"{trial}: whole trial, time-normalised"
     specs = [
         ("figure1.png", [c for c in ANGLE_COLUMNS if c.startswith("hip")], f"Hip rotations, {where}"),
-        ("figure2.png", [c for c in ANGLE_COLUMNS if c.startswith("knee")] + [c for c in DISPLACEMENT_COLUMNS if c.startswith("knee")], f"Knee rotations and displacements, {where}"),
-        ("figure3.png", [c for c in ANGLE_COLUMNS if c.startswith("ankle")] + [c for c in DISPLACEMENT_COLUMNS if c.startswith("ankle")], f"Ankle rotations and displacements, {where}"),
+        (
+            "figure2.png",
+            [c for c in ANGLE_COLUMNS if c.startswith("knee")]
+            + [c for c in DISPLACEMENT_COLUMNS if c.startswith("knee")],
+            f"Knee rotations and displacements, {where}",
+        ),
+        (
+            "figure3.png",
+            [c for c in ANGLE_COLUMNS if c.startswith("ankle")]
+            + [c for c in DISPLACEMENT_COLUMNS if c.startswith("ankle")],
+            f"Ankle rotations and displacements, {where}",
+        ),
     ]
     paths = []
     for name, panels, title in specs:
@@ -118,7 +140,13 @@ def write_validation(val: Validation, out) -> str:
         x = np.arange(len(group))
         width = 0.8 / max(len(val.errors), 1)
         for k, m in enumerate(val.errors):
-            ax.bar(x + (k - (len(val.errors) - 1) / 2) * width, [val.errors[m][c] for c in group], width, label=m, color=COLOURS.get(m))
+            ax.bar(
+                x + (k - (len(val.errors) - 1) / 2) * width,
+                [val.errors[m][c] for c in group],
+                width,
+                label=m,
+                color=COLOURS.get(m),
+            )
         ax.set_xticks(x, [c.replace("_", "\n") for c in group])
         ax.set_ylabel(f"RMS error against the truth ({unit})")
         ax.grid(axis="y", alpha=0.3)

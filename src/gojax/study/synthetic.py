@@ -18,12 +18,14 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
-from ..geometry import _natural as natural
-from ..model._joint_models import JOINT_MODELS, build_joints, parse_joint_model
-from ..model._model import FOOT, PELVIS, SEGMENTS, SHANK, THIGH, Model
-from ..kinematics._passive import path_transforms
-from ..data._trial import Trial
 from .._config import float64
+from .._errors import InputError
+from ..data import Trial
+from ..geometry import _natural as natural
+from ..kinematics._passive import path_transforms
+from ..model._joint_models import JOINT_MODELS, build_joints, parse_joint_model
+from ..model._model import FOOT, PELVIS, SHANK, THIGH, Model
+from ..subject import DELP_SUBTALAR_AXIS, harrington_hip_centres
 
 __all__ = ["walking_trial", "subject_model", "reference_subject", "Truth", "JOINT_MODELS", "parse_joint_model"]
 
@@ -83,7 +85,7 @@ _SEGMENT_MARKERS = {
 
 #: Subtalar-like axis of the foot (laboratory frame at the reference pose; Delp 1990's
 #: direction, anterior-superior-medial).
-_SUBTALAR = np.array([0.781, 0.600, -0.120]) / np.linalg.norm([0.781, 0.600, -0.120])
+_SUBTALAR = DELP_SUBTALAR_AXIS
 
 
 def _unit(x):
@@ -92,16 +94,10 @@ def _unit(x):
 
 
 def _harrington(rasi, lasi, rpsi, lpsi):
-    """Right hip centre (Harrington et al. 2007) in the laboratory frame, pelvis aligned."""
-    mid_asis = 0.5 * (rasi + lasi)
-    mid_psis = 0.5 * (rpsi + lpsi)
-    pw = 1e3 * np.linalg.norm(rasi - lasi)
-    pd = 1e3 * np.linalg.norm(mid_asis - mid_psis)
-    z = _unit(rasi - lasi)
-    x = _unit(mid_asis - mid_psis - np.dot(mid_asis - mid_psis, z) * z)
-    y = np.cross(z, x)
-    local = 1e-3 * np.array([-0.24 * pd - 9.9, -0.30 * pw - 10.9, 0.33 * pw + 7.3])
-    return mid_asis + local[0] * x + local[1] * y + local[2] * z
+    """Right hip centre (Harrington et al. 2007) in the laboratory frame: the regression of
+    :func:`gojax.subject.harrington_hip_centres` on one pose."""
+    lm = {"RASIS": rasi[None], "LASIS": lasi[None], "RPSIS": rpsi[None], "LPSIS": lpsi[None]}
+    return harrington_hip_centres(lm)[0][0]
 
 
 def _segment_q(rP, rD, w):
@@ -146,7 +142,7 @@ def _gait_curves(phase):
     """Gait-like joint-angle curves (degrees) over the gait phase in [0, 1)."""
     p = phase
     two_pi = 2 * np.pi
-    g = lambda c, s: np.exp(-(((p - c + 0.5) % 1.0 - 0.5) / s) ** 2)  # noqa: E731 periodic bump
+    g = lambda c, s: np.exp(-((((p - c + 0.5) % 1.0 - 0.5) / s) ** 2))  # noqa: E731 periodic bump
     return {
         "pelvis_tilt": 3.0 * np.sin(2 * two_pi * p),
         "pelvis_obliquity": 4.0 * np.sin(two_pi * p),
@@ -191,10 +187,14 @@ def _motion(model, kinds, q_ref, hjc, n_frames, rate, cadence_hz):
     X, Y, Z = np.eye(3)
     # pelvis: treadmill walking, small oscillations
     Rp = _rot(Y, d2r(c["pelvis_rotation"])) @ _rot(X, d2r(c["pelvis_obliquity"])) @ _rot(Z, d2r(c["pelvis_tilt"]))
-    tp = np.stack([0.02 * np.sin(2 * np.pi * phase), 0.015 * np.cos(4 * np.pi * phase), 0.01 * np.sin(2 * np.pi * phase)], -1)
+    tp = np.stack(
+        [0.02 * np.sin(2 * np.pi * phase), 0.015 * np.cos(4 * np.pi * phase), 0.01 * np.sin(2 * np.pi * phase)], -1
+    )
     pelvis = (Rp, tp)
     # hip (S): ZXY about the pelvis axes at the hip centre
-    thigh = _compose(pelvis, _about(hjc, _rot(Z, d2r(c["hip_FE"])) @ _rot(X, d2r(c["hip_AA"])) @ _rot(Y, d2r(c["hip_IER"]))))
+    thigh = _compose(
+        pelvis, _about(hjc, _rot(Z, d2r(c["hip_FE"])) @ _rot(X, d2r(c["hip_AA"])) @ _rot(Y, d2r(c["hip_IER"])))
+    )
     kjc, w_knee = q_ref[THIGH, 6:9], q_ref[THIGH, 9:12]
     knee = kinds["knee"]
     if knee == "H":
@@ -209,7 +209,9 @@ def _motion(model, kinds, q_ref, hjc, n_frames, rate, cadence_hz):
     if ankle == "U":
         local = _about(ajc, _rot(w_ankle, d2r(c["ankle_FE"])) @ _rot(_SUBTALAR, d2r(c["ankle_inversion"])))
     elif ankle == "S":
-        local = _about(ajc, _rot(w_ankle, d2r(c["ankle_FE"])) @ _rot(X, d2r(c["ankle_inversion"])) @ _rot(Y, d2r(c["ankle_IER"])))
+        local = _about(
+            ajc, _rot(w_ankle, d2r(c["ankle_FE"])) @ _rot(X, d2r(c["ankle_inversion"])) @ _rot(Y, d2r(c["ankle_IER"]))
+        )
     else:
         local = path_transforms(model, "ankle", q_ref, c["ankle_FE"])
     foot = _compose(shank, local)
@@ -217,22 +219,13 @@ def _motion(model, kinds, q_ref, hjc, n_frames, rate, cadence_hz):
 
 
 def _build_model(joints, q_ref, hjc, lm, labels, seg_of, side):
-    coords = np.stack([np.asarray(natural.point_coordinates(jnp.asarray(q_ref[seg_of[k]]), jnp.asarray(lm[k]))) for k in labels])
+    coords = np.stack(
+        [np.asarray(natural.point_coordinates(jnp.asarray(q_ref[seg_of[k]]), jnp.asarray(lm[k]))) for k in labels]
+    )
     geom = [np.asarray(x) for x in natural.geometry(jnp.asarray(q_ref))]
     subtalar = _SUBTALAR * np.array([1, 1, -1 if side == "left" else 1])
-    return Model(
-        segment_names=SEGMENTS,
-        length=jnp.asarray(geom[0]),
-        alpha=jnp.asarray(geom[1]),
-        beta=jnp.asarray(geom[2]),
-        gamma=jnp.asarray(geom[3]),
-        marker_labels=tuple(labels),
-        marker_segment=tuple(seg_of[k] for k in labels),
-        marker_coords=jnp.asarray(coords),
-        marker_weights=jnp.ones(len(labels)),
-        joints=build_joints(joints, q_ref, hjc, side=side, subtalar_axis=subtalar),
-        side=side,
-    )
+    joint_objs = build_joints(joints, q_ref, hjc, side=side, subtalar_axis=subtalar)
+    return Model.lower_limb(geom, labels, [seg_of[k] for k in labels], coords, joint_objs, side=side)
 
 
 def _mirror_q(q):
@@ -310,7 +303,7 @@ def walking_trial(
 
     Args:
         joints: model string, ankle-knee-hip (one of :data:`JOINT_MODELS`), or a mapping
-            (see :func:`gojax.joint_models.parse_joint_model`).
+            (see :func:`gojax.parse_joint_model`).
         n_frames: number of frames.
         side: "right" or "left" (a mirrored subject).
         noise_mm: standard deviation of white noise on each marker coordinate (mm).
@@ -326,12 +319,16 @@ def walking_trial(
     """
     kinds = parse_joint_model(joints)
     if side not in ("right", "left"):
-        raise ValueError(f"side must be 'right' or 'left', got {side!r}")
+        raise InputError(f"side must be 'right' or 'left', got {side!r}")
     if n_frames < 1:
-        raise ValueError("n_frames must be >= 1")
+        raise InputError("n_frames must be >= 1")
     lm, q_ref, hjc = reference_subject()
     labels, seg_of = _labels_and_segments()
-    right_model = subject_model(joints, "right") if isinstance(joints, str) else _build_model(joints, q_ref, hjc, lm, labels, seg_of, "right")
+    right_model = (
+        subject_model(joints, "right")
+        if isinstance(joints, str)
+        else _build_model(joints, q_ref, hjc, lm, labels, seg_of, "right")
+    )
     transforms, drivers = _motion(right_model, kinds, q_ref, hjc, n_frames, rate, cadence_hz)
     F = n_frames
     q_true = np.zeros((F, 4, 12))

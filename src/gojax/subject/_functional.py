@@ -28,8 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..data._trial import Trial
 from .._config import float64
+from .._errors import InputError, SubjectError, UnknownNameError
+from ..data import Trial
 
 __all__ = [
     "FunctionalAxis",
@@ -124,10 +125,10 @@ class SegmentPoses:
 def _markers(trial: Trial, labels, what: str) -> np.ndarray:
     labels = list(labels)
     if len(labels) < 3:
-        raise ValueError(f"{what}: a segment's pose needs at least 3 markers, got {labels}")
+        raise InputError(f"{what}: a segment's pose needs at least 3 markers, got {labels}")
     missing = [x for x in labels if x not in trial.labels]
     if missing:
-        raise KeyError(f"{what}: trial {trial.name!r} lacks the markers {missing}; it has {list(trial.labels)}")
+        raise UnknownNameError(f"{what}: trial {trial.name!r} lacks the markers {missing}; it has {list(trial.labels)}")
     return trial.select(labels)
 
 
@@ -142,7 +143,7 @@ def segment_poses(trial: Trial, labels, reference=None, what: str = "segment") -
     if reference is None:
         full = np.flatnonzero(np.all(np.isfinite(m), axis=(1, 2)))
         if full.size == 0:
-            raise ValueError(f"{what}: no frame of {trial.name!r} shows all of {list(labels)}")
+            raise SubjectError(f"{what}: no frame of {trial.name!r} shows all of {list(labels)}")
         k = int(full[0])
         reference = m[k] - m[k].mean(0)
     else:
@@ -161,17 +162,44 @@ def _relative_rotation_deg(Rp, Rd):
     return np.degrees(np.arccos(c))
 
 
-def _system(prox: SegmentPoses, dist: SegmentPoses):
+def _carried(R, t, x_local):
+    """``[F, 3]`` a point fixed in a segment (``x_local [3]``, m) in the laboratory, from the poses ``R``, ``t``."""
+    return np.einsum("fij,j->fi", R, x_local) + t
+
+
+def _functional_system(trial, proximal_labels, distal_labels, method: str, feature: str):
+    """The two segments' poses and the SCoRE/SARA linear system ``A x = b`` (``x``: a point in
+    each segment, 6 unknowns) over the frames ``ok`` where both poses are known, with the
+    range (degrees) of the relative rotation.
+
+    Raises:
+        SubjectError: fewer than 10 usable frames, or a range of motion under 15 degrees.
+    """
+    if not isinstance(trial, Trial):
+        raise InputError("trial must be a gojax Trial (gj.load_trial(path))")
+    prox = segment_poses(trial, proximal_labels, what="proximal segment")
+    dist = segment_poses(trial, distal_labels, what="distal segment")
     ok = prox.ok & dist.ok
     if ok.sum() < 10:
-        raise ValueError(
+        raise SubjectError(
             f"functional calibration needs at least 10 frames in which both segments have 3 visible markers; "
             f"got {int(ok.sum())}"
         )
     Rp, tp, Rd, td = prox.R[ok], prox.t[ok], dist.R[ok], dist.t[ok]
     A = np.concatenate([Rp, -Rd], axis=2).reshape(-1, 6)
     b = (td - tp).reshape(-1)
-    return ok, A, b
+    rng = float(np.nanmax(_relative_rotation_deg(Rp, Rd)))
+    if rng < 15.0:
+        raise SubjectError(
+            f"{method}: the joint moves only {rng:.1f} degrees in {trial.name!r}; {feature} needs a "
+            "functional trial with a range of motion of at least 15 degrees"
+        )
+    return prox, dist, ok, A, b, rng
+
+
+def _residual(prox: SegmentPoses, dist: SegmentPoses, cp, cd):
+    """``[F]`` distance (m) between a point as carried by the proximal (``cp``) and the distal (``cd``) segment."""
+    return np.linalg.norm(_carried(prox.R, prox.t, cp) - _carried(dist.R, dist.t, cd), axis=-1)
 
 
 @dataclass(frozen=True)
@@ -201,15 +229,15 @@ class FunctionalCentre:
 
     def centres(self) -> np.ndarray:
         """``[F, 3]`` the centre in the functional trial's lab frame (mean of both segments' estimates)."""
-        a = np.einsum("fij,j->fi", self.proximal.R, self.centre_proximal) + self.proximal.t
-        b = np.einsum("fij,j->fi", self.distal.R, self.centre_distal) + self.distal.t
+        a = _carried(self.proximal.R, self.proximal.t, self.centre_proximal)
+        b = _carried(self.distal.R, self.distal.t, self.centre_distal)
         return 0.5 * (a + b)
 
     def in_trial(self, trial: Trial) -> np.ndarray:
         """``[F, 3]`` the centre in another trial's lab frame, carried by the proximal segment's
         markers (NaN in frames where they do not give a pose)."""
         p = segment_poses(trial, self.proximal.labels, self.proximal.reference, "functional centre")
-        return np.einsum("fij,j->fi", p.R, self.centre_proximal) + p.t
+        return _carried(p.R, p.t, self.centre_proximal)
 
 
 @dataclass(frozen=True)
@@ -245,17 +273,9 @@ class FunctionalAxis:
         """``(points [F, 3], directions [F, 3])`` of the axis in another trial's lab frame,
         carried by the proximal segment's markers."""
         p = segment_poses(trial, self.proximal.labels, self.proximal.reference, "functional axis")
-        pts = np.einsum("fij,j->fi", p.R, self.point_proximal) + p.t
+        pts = _carried(p.R, p.t, self.point_proximal)
         dirs = np.einsum("fij,j->fi", p.R, self.direction_proximal)
         return pts, dirs
-
-
-def _poses_pair(trial, proximal_labels, distal_labels):
-    if not isinstance(trial, Trial):
-        raise TypeError("trial must be a gojax Trial (gj.load_trial(path))")
-    prox = segment_poses(trial, proximal_labels, what="proximal segment")
-    dist = segment_poses(trial, distal_labels, what="distal segment")
-    return prox, dist
 
 
 @float64
@@ -269,23 +289,18 @@ def score_centre(trial: Trial, proximal_labels, distal_labels) -> FunctionalCent
 
     Returns:
         A :class:`FunctionalCentre`; ``rms_mm`` is the RMS distance between the centre as
-        carried by either segment. Raises ValueError when the motion is too small (< 15 deg)
-        to determine a centre.
+        carried by either segment.
+
+    Raises:
+        SubjectError: the motion is too small (< 15 deg) to determine a centre, or fewer
+            than 10 frames show both segments.
     """
-    prox, dist = _poses_pair(trial, proximal_labels, distal_labels)
-    ok, A, b = _system(prox, dist)
-    rng = float(np.nanmax(_relative_rotation_deg(prox.R[ok], dist.R[ok])))
-    if rng < 15.0:
-        raise ValueError(
-            f"SCoRE: the joint moves only {rng:.1f} degrees in {trial.name!r}; a centre of rotation needs a "
-            "functional trial with a range of motion of at least 15 degrees"
-        )
+    prox, dist, ok, A, b, rng = _functional_system(
+        trial, proximal_labels, distal_labels, "SCoRE", "a centre of rotation"
+    )
     x, *_ = np.linalg.lstsq(A, b, rcond=None)
     cp, cd = x[:3], x[3:]
-    a = np.einsum("fij,j->fi", prox.R, cp) + prox.t
-    d = np.einsum("fij,j->fi", dist.R, cd) + dist.t
-    res = np.linalg.norm(a - d, axis=-1)
-    return FunctionalCentre(prox, dist, cp, cd, res, ok, rng)
+    return FunctionalCentre(prox, dist, cp, cd, _residual(prox, dist, cp, cd), ok, rng)
 
 
 @float64
@@ -300,22 +315,16 @@ def sara_axis(trial: Trial, proximal_labels, distal_labels) -> FunctionalAxis:
     Returns:
         A :class:`FunctionalAxis`; its directions are signed arbitrarily (flip as needed), but
         consistently in both segments.
+
+    Raises:
+        SubjectError: the motion is too small (< 15 deg) to determine an axis, or fewer
+            than 10 frames show both segments.
     """
-    prox, dist = _poses_pair(trial, proximal_labels, distal_labels)
-    ok, A, b = _system(prox, dist)
-    rng = float(np.nanmax(_relative_rotation_deg(prox.R[ok], dist.R[ok])))
-    if rng < 15.0:
-        raise ValueError(
-            f"SARA: the joint moves only {rng:.1f} degrees in {trial.name!r}; an axis of rotation needs a "
-            "functional trial with a range of motion of at least 15 degrees"
-        )
+    prox, dist, ok, A, b, rng = _functional_system(trial, proximal_labels, distal_labels, "SARA", "an axis of rotation")
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
     axis = Vt[-1]
     coef = (U[:, :5].T @ b) / s[:5]
     x = Vt[:5].T @ coef
     dp, dd = _unit(axis[:3]), _unit(axis[3:])  # R_p dp = R_d dd: one physical direction
     cp, cd = x[:3], x[3:]
-    a = np.einsum("fij,j->fi", prox.R, cp) + prox.t
-    d = np.einsum("fij,j->fi", dist.R, cd) + dist.t
-    res = np.linalg.norm(a - d, axis=-1)
-    return FunctionalAxis(prox, dist, cp, dp, cd, dd, res, s, ok, rng)
+    return FunctionalAxis(prox, dist, cp, dp, cd, dd, _residual(prox, dist, cp, cd), s, ok, rng)

@@ -17,17 +17,10 @@ A :class:`MarkerSet` is declarative data:
 Templates use ``{side}`` for the modelled limb's prefix and ``{R}``/``{L}`` for the right
 and left prefixes (pelvis markers), taken from ``prefixes`` (e.g. ``{"right": "R.", "left":
 "L."}``). Labels are matched exactly first, then case-insensitively and ignoring a
-``Subject:`` prefix.
+``Subject:`` prefix (:func:`match_labels`).
 
-Built-in sets (:data:`MARKERSETS`) cover the protocols of the shared sample data:
-``"opensim-gait2354"`` (OpenSim subject01: ``R.ASIS``, ``R.Knee.Lat``...),
-``"plug-in-gait"`` (Vicon Plug-in-Gait / CGM and the IST sample: ``RASI``, ``RTHI``,
-``RLFC``/``RKNE``, ``RLMA``/``RANK``...), ``"isb"`` (ISB/Qualisys names: ``R_IAS``,
-``R_FLE``, ``R_FAL``...) and ``"cast"`` (CAST-style clusters with ISB landmarks, the
-biobuddy sample: ``RASIS``, ``RTHI1``-``3``, ``RLEG1``-``3``, ``RLFE``, ``RSPH``...).
-:func:`detect_markerset` picks the set that fits a trial's labels; anything else is
-described by a TOML or JSON file read by :func:`load_markerset` (see
-:data:`MAPPING_EXAMPLE`).
+A protocol that no built-in set (:data:`gojax.subject.MARKERSETS`) describes is written
+as a TOML or JSON file read by :func:`load_markerset` (see :data:`MAPPING_EXAMPLE`).
 """
 
 from __future__ import annotations
@@ -36,21 +29,21 @@ import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from .._errors import MarkerSetError
+
 from .._config import float64
+from .._errors import InputError, MarkerSetError
 
 __all__ = [
-    "MARKERSETS",
     "MAPPING_EXAMPLE",
     "MarkerSet",
-    "MarkerSetError",
-    "ResolvedMarkerSet",
+    "REQUIRED",
     "ROLES",
+    "ResolvedMarkerSet",
     "SEGMENT_NAMES",
-    "detect_markerset",
-    "get_markerset",
     "load_markerset",
+    "markerset_from_dict",
     "match_labels",
+    "missing_required",
 ]
 
 #: Segment names, in the model's order (foot, shank, thigh, pelvis).
@@ -64,6 +57,9 @@ ROLES = {
     "foot": ("CAL", "MH1", "MH5", "TOE"),
 }
 _ALL_ROLES = tuple(r for rs in ROLES.values() for r in rs)
+
+#: Landmark roles without which a static cannot be calibrated (alternatives: any one of each tuple).
+REQUIRED = (("RASIS",), ("LASIS",), ("RPSIS", "SACRUM"), ("LFE",), ("MFE",), ("LM",), ("MM",), ("MH1", "MH5", "TOE"))
 
 
 MAPPING_EXAMPLE = """\
@@ -163,7 +159,8 @@ class ResolvedMarkerSet:
 
 @dataclass(frozen=True)
 class MarkerSet:
-    """A declarative marker protocol (see the module docstring)."""
+    """A declarative marker protocol: the label of each landmark role and the markers of each
+    segment, as label templates (``{side}``, ``{R}``, ``{L}``; see :data:`MAPPING_EXAMPLE`)."""
 
     name: str
     landmarks: Mapping
@@ -187,7 +184,9 @@ class MarkerSet:
             if side not in self.prefixes:
                 raise MarkerSetError(f"marker set {self.name!r}: prefixes must give 'right' and 'left'")
         object.__setattr__(self, "landmarks", {k: _as_tuple(v) for k, v in self.landmarks.items()})
-        object.__setattr__(self, "segments", {k: tuple(_as_tuple(e) for e in _entries(v)) for k, v in self.segments.items()})
+        object.__setattr__(
+            self, "segments", {k: tuple(_as_tuple(e) for e in _entries(v)) for k, v in self.segments.items()}
+        )
 
     # -- templates
     def _fill(self, template: str, side: str) -> str:
@@ -200,7 +199,7 @@ class MarkerSet:
 
     def _check_side(self, side: str):
         if side not in ("right", "left"):
-            raise ValueError(f"side must be 'right' or 'left', got {side!r}")
+            raise InputError(f"side must be 'right' or 'left', got {side!r}")
 
     def expected_labels(self, side: str = "right") -> tuple:
         """Every label this set would use for the limb (first alternative of each landmark)."""
@@ -233,7 +232,9 @@ class MarkerSet:
         self._check_side(side)
         if labels is None:
             lm = {r: self._fill(alts[0], side) for r, alts in self.landmarks.items()}
-            segs = {s: tuple(dict.fromkeys(self._fill(a[0], side) for a in self.segments.get(s, ()))) for s in SEGMENT_NAMES}
+            segs = {
+                s: tuple(dict.fromkeys(self._fill(a[0], side) for a in self.segments.get(s, ()))) for s in SEGMENT_NAMES
+            }
             return ResolvedMarkerSet(self.name, side, lm, segs)
         labels = list(labels)
         found = match_labels(self.candidate_labels(side), labels)
@@ -290,145 +291,6 @@ class MarkerSet:
         }
 
 
-# --------------------------------------------------------------------------- built-in sets
-
-_OPENSIM = MarkerSet(
-    name="opensim-gait2354",
-    description="OpenSim gait2354 example (subject01): R.ASIS, V.Sacral, R.Thigh.*, R.Knee.Lat/Med, "
-    "R.Shank.*, R.Ankle.Lat/Med, R.Heel, R.Midfoot.*, R.Toe.*",
-    prefixes={"right": "R.", "left": "L."},
-    landmarks={
-        "RASIS": "{R}ASIS",
-        "LASIS": "{L}ASIS",
-        "SACRUM": ("V.Sacral", "Sacral"),
-        "LFE": "{side}Knee.Lat",
-        "MFE": "{side}Knee.Med",
-        "LM": "{side}Ankle.Lat",
-        "MM": "{side}Ankle.Med",
-        "CAL": "{side}Heel",
-        "MH1": "{side}Toe.Med",
-        "MH5": "{side}Toe.Lat",
-        "TOE": "{side}Toe.Tip",
-    },
-    segments={
-        "pelvis": ("{R}ASIS", "{L}ASIS", ("V.Sacral", "Sacral")),
-        "thigh": ("{side}Thigh.Upper", "{side}Thigh.Front", "{side}Thigh.Rear", "{side}Knee.Lat", "{side}Knee.Med"),
-        "shank": ("{side}Shank.Upper", "{side}Shank.Front", "{side}Shank.Rear", "{side}Ankle.Lat", "{side}Ankle.Med"),
-        "foot": ("{side}Heel", "{side}Midfoot.Sup", "{side}Midfoot.Lat", "{side}Toe.Tip", "{side}Toe.Lat", "{side}Toe.Med"),
-    },
-)
-
-_PIG = MarkerSet(
-    name="plug-in-gait",
-    description="Vicon Plug-in-Gait / CGM-like labels (RASI, RPSI or SACR, RTHI, RKNE, RTIB, RANK, RHEE, "
-    "RTOE) and the IST C3D sample (VSAC, RGRT, RLFC/RMFC, RTTB, RSHA, RLMA/RMMA, RCAL, RPM1)",
-    prefixes={"right": "R", "left": "L"},
-    landmarks={
-        "RASIS": "{R}ASI",
-        "LASIS": "{L}ASI",
-        "RPSIS": "{R}PSI",
-        "LPSIS": "{L}PSI",
-        "SACRUM": ("VSAC", "SACR", "SACRUM"),
-        "GT": ("{side}GRT", "{side}GTR"),
-        "LFE": ("{side}LFC", "{side}KNE", "{side}LKNE"),
-        "MFE": ("{side}MFC", "{side}KNM", "{side}MKNE", "{side}MKN"),
-        "TT": ("{side}TTB", "{side}TTC"),
-        "LM": ("{side}LMA", "{side}ANK", "{side}LANK"),
-        "MM": ("{side}MMA", "{side}MED", "{side}MANK", "{side}ANM"),
-        "CAL": ("{side}CAL", "{side}HEE"),
-        "MH1": ("{side}PM1", "{side}MT1", "{side}FMH"),
-        "MH5": ("{side}MT5", "{side}VMH", "{side}PM5"),
-        "TOE": "{side}TOE",
-    },
-    segments={
-        "pelvis": ("{R}ASI", "{L}ASI", "{R}PSI", "{L}PSI", ("VSAC", "SACR", "SACRUM")),
-        "thigh": (("{side}GRT", "{side}GTR"), "{side}THI", ("{side}LFC", "{side}KNE"), ("{side}MFC", "{side}KNM")),
-        "shank": (("{side}TTB", "{side}TTC"), ("{side}SHA", "{side}TIB"), ("{side}LMA", "{side}ANK"), ("{side}MMA", "{side}MED")),
-        "foot": (("{side}CAL", "{side}HEE"), ("{side}PM1", "{side}MT1"), "{side}TOE", "{side}DFT"),
-    },
-)
-
-_ISB = MarkerSet(
-    name="isb",
-    description="ISB / Qualisys names (R_IAS, R_IPS, R_FTC, R_FLE, R_FME, R_FAX, R_TTC, R_FAL, R_TAM, "
-    "R_FCC, R_FM1, R_FM5, wands)",
-    prefixes={"right": "R_", "left": "L_"},
-    landmarks={
-        "RASIS": "{R}IAS",
-        "LASIS": "{L}IAS",
-        "RPSIS": "{R}IPS",
-        "LPSIS": "{L}IPS",
-        "GT": "{side}FTC",
-        "LFE": "{side}FLE",
-        "MFE": "{side}FME",
-        "FH": "{side}FAX",
-        "TT": "{side}TTC",
-        "LM": "{side}FAL",
-        "MM": "{side}TAM",
-        "CAL": "{side}FCC",
-        "MH1": "{side}FM1",
-        "MH5": "{side}FM5",
-    },
-    segments={
-        "pelvis": ("{R}IAS", "{L}IAS", "{R}IPS", "{L}IPS"),
-        "thigh": ("{side}FTC", "{side}WAND1", "{side}FLE", "{side}FME"),
-        "shank": ("{side}FAX", "{side}TTC", "{side}WAND2", "{side}FAL", "{side}TAM"),
-        "foot": ("{side}FCC", "{side}FM1", "{side}FM5"),
-    },
-)
-
-_CAST = MarkerSet(
-    name="cast",
-    description="CAST-style 3-marker thigh and leg clusters with ISB landmarks (biobuddy sample: RASIS, "
-    "RPSIS, RGT, RTHI1-3, RLFE, RMFE, RLEG1-3, RTT2, RLM, RSPH, RCAL, RMFH1, RMFH5)",
-    prefixes={"right": "R", "left": "L"},
-    landmarks={
-        "RASIS": "{R}ASIS",
-        "LASIS": "{L}ASIS",
-        "RPSIS": "{R}PSIS",
-        "LPSIS": "{L}PSIS",
-        "GT": "{side}GT",
-        "LFE": "{side}LFE",
-        "MFE": "{side}MFE",
-        "TT": "{side}TT2",
-        "LM": "{side}LM",
-        "MM": ("{side}SPH", "{side}MM"),
-        "CAL": "{side}CAL",
-        "MH1": "{side}MFH1",
-        "MH5": "{side}MFH5",
-    },
-    segments={
-        "pelvis": ("{R}ASIS", "{L}ASIS", "{R}PSIS", "{L}PSIS"),
-        "thigh": ("{side}THI1", "{side}THI2", "{side}THI3", "{side}GT", "{side}LFE", "{side}MFE"),
-        "shank": ("{side}LEG1", "{side}LEG2", "{side}LEG3", "{side}TT2", "{side}LM", ("{side}SPH", "{side}MM")),
-        "foot": ("{side}CAL", "{side}MFH1", "{side}MFH5"),
-    },
-)
-
-#: The built-in marker sets, by name.
-MARKERSETS = {m.name: m for m in (_OPENSIM, _PIG, _ISB, _CAST)}
-
-#: Landmark roles without which a static cannot be calibrated (alternatives: any one of each tuple).
-REQUIRED = (("RASIS",), ("LASIS",), ("RPSIS", "SACRUM"), ("LFE",), ("MFE",), ("LM",), ("MM",), ("MH1", "MH5", "TOE"))
-
-
-@float64
-def get_markerset(spec) -> MarkerSet:
-    """A :class:`MarkerSet` from a built-in name, a mapping, a TOML/JSON path or a MarkerSet."""
-    if isinstance(spec, MarkerSet):
-        return spec
-    if isinstance(spec, Mapping):
-        return markerset_from_dict(spec)
-    if isinstance(spec, str) and spec in MARKERSETS:
-        return MARKERSETS[spec]
-    if isinstance(spec, (str, Path)) and (Path(spec).suffix.lower() in (".toml", ".json") or Path(spec).exists()):
-        return load_markerset(spec)
-    raise MarkerSetError(
-        f"unknown marker set {spec!r}: give a built-in name ({', '.join(MARKERSETS)}) or a TOML/JSON mapping "
-        f"file.\nExample mapping:\n{MAPPING_EXAMPLE}"
-    )
-
-
 def markerset_from_dict(d: Mapping, where: str = "mapping") -> MarkerSet:
     """A :class:`MarkerSet` from a dict with ``name``, ``prefixes``, ``landmarks``, ``segments``."""
     if not isinstance(d, Mapping):
@@ -440,7 +302,9 @@ def markerset_from_dict(d: Mapping, where: str = "mapping") -> MarkerSet:
             f"segments.\nExample mapping:\n{MAPPING_EXAMPLE}"
         )
     if "landmarks" not in d or "segments" not in d:
-        raise MarkerSetError(f"{where}: a marker set needs [landmarks] and [segments] tables.\nExample mapping:\n{MAPPING_EXAMPLE}")
+        raise MarkerSetError(
+            f"{where}: a marker set needs [landmarks] and [segments] tables.\nExample mapping:\n{MAPPING_EXAMPLE}"
+        )
     prefixes = dict(d.get("prefixes", {"right": "R", "left": "L"}))
     return MarkerSet(
         name=str(d.get("name", where)),
@@ -466,58 +330,12 @@ def load_markerset(path) -> MarkerSet:
 
             d = tomllib.loads(text)
     except Exception as e:  # noqa: BLE001 - any parse error is the user's file
-        raise MarkerSetError(f"marker set file {p} cannot be parsed ({e}).\nExample mapping:\n{MAPPING_EXAMPLE}") from None
+        raise MarkerSetError(
+            f"marker set file {p} cannot be parsed ({e}).\nExample mapping:\n{MAPPING_EXAMPLE}"
+        ) from None
     return markerset_from_dict(d, where=str(p))
 
 
 def missing_required(resolved: ResolvedMarkerSet) -> list:
     """Required landmark roles (see :data:`REQUIRED`) that ``resolved`` lacks, as role names."""
     return ["/".join(alts) for alts in REQUIRED if not any(a in resolved.landmarks for a in alts)]
-
-
-@float64
-def detect_markerset(labels, side: str = "right", markerset=None, require_landmarks: bool = True) -> ResolvedMarkerSet:
-    """The marker set that fits ``labels`` (a trial's labels), resolved for one limb.
-
-    Args:
-        labels: the static trial's labels.
-        side: "right" or "left".
-        markerset: a name, mapping, file or :class:`MarkerSet` to use instead of detection.
-        require_landmarks: raise when a landmark that calibration needs is missing.
-
-    Raises:
-        MarkerSetError: listing the missing and unknown labels, with an example mapping file.
-    """
-    labels = list(labels)
-    if markerset is not None:
-        best = get_markerset(markerset)
-    else:
-        scored = sorted(((m.score(labels, side), m.name) for m in MARKERSETS.values()), reverse=True)
-        best = MARKERSETS[scored[0][1]]
-        if scored[0][0] < 0.3:
-            r = best.resolve(side, labels)
-            raise MarkerSetError(
-                f"no built-in marker set fits these labels (best: {best.name!r}, {scored[0][0]:.0%} of its labels "
-                f"found). Missing {list(r.missing)}; unknown {list(r.unknown)}.\n"
-                f"Describe your protocol in a TOML or JSON file and pass it as markerset=... (--markerset):\n"
-                f"{MAPPING_EXAMPLE}"
-            )
-    r = best.resolve(side, labels)
-    if require_landmarks:
-        miss = missing_required(r)
-        if miss:
-            want = []
-            for roles in miss:
-                for role in roles.split("/"):
-                    if role in best.landmarks:
-                        want.append(f"{role}={best._fill(best.landmarks[role][0], side)}")
-                    else:
-                        want.append(role)
-            raise MarkerSetError(
-                f"the static lacks landmarks that the {side} model needs ({', '.join(miss)}; marker set "
-                f"{best.name!r} expects {', '.join(want)}). Missing labels: {list(r.missing)}; labels in the "
-                f"file that the set does not use: {list(r.unknown)}. Rename the markers, or write a mapping "
-                f"file:\n{MAPPING_EXAMPLE}"
-            )
-    return r
-

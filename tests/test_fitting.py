@@ -1,16 +1,16 @@
-"""Calibration of parallel-mechanism constants by gradient through the solver (gojax.calibrate).
+"""Mechanism constants fitted by gradient through the solver (gojax.fitting.fit_mechanism).
 
 Acceptance checks of the issue, on the package's synthetic subject (and on real data when
 ../shared/data is present):
 
 * gradients through the whole-trial solve match central finite differences for every
-  calibrated constant (200 frames, noise and soft-tissue artefact), and cost at most 3x a
+  fitted constant (200 frames, noise and soft-tissue artefact), and cost at most 3x a
   forward solve;
 * synthetic recovery without regularisation: ligament lengths perturbed by +-5 % come back
   within 0.1 mm; with the attachment points perturbed by up to 3 mm as well, the marker
   residual falls by more than half and the constants come back within 0.5 mm in every
   direction the data determine (the others are reported, with why);
-* with noise and artefact, calibration reduces the error against the truth;
+* with noise and artefact, the fit reduces the error against the truth;
 * the seed's equation-(6) ankle fitted to the passive path of Di Gregorio's mechanism;
 * real data (IST): the marker residual falls and the mechanism stays valid.
 """
@@ -25,23 +25,24 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import shared_data
 
 import gojax as gj
-from gojax.fitting._fit import (
+from conftest import shared_data
+from gojax.fitting import (
     NORMAL_UNIT,
-    _residuals,
-    _MarkerProblem,
+    PathTarget,
+    fit_mechanism,
+    fit_mechanism_files,
     marker_loss,
     parametrisation,
     passive_path,
     resolve_params,
-    solve_differentiable,
 )
+from gojax.fitting._losses import MarkerProblem, residuals
 from gojax.model import REFERENCE_SHANK_LENGTH, mechanism_joint
-from gojax.solver import as_marker_array
+from gojax.solver import as_marker_array, solve_arrays
 
-SETTINGS = gj.SolverSettings(method="kkt", batching="map")
+SOLVER = gj.Solver()
 LIGAMENTS = ("ACL", "PCL", "MCL")
 N_RECOVERY = 120  # frames of the noiseless recovery trials
 
@@ -57,9 +58,15 @@ def pps_noisy():
     par = parametrisation(model, ("knee", "ankle"))
 
     def loss(p):
-        return marker_loss(par.apply(model, p), markers, SETTINGS)
+        return marker_loss(par.apply(model, p), markers, SOLVER)
 
-    return {"model": model, "markers": markers, "par": par, "fwd": jax.jit(loss), "vg": jax.jit(jax.value_and_grad(loss))}
+    return {
+        "model": model,
+        "markers": markers,
+        "par": par,
+        "fwd": jax.jit(loss),
+        "vg": jax.jit(jax.value_and_grad(loss)),
+    }
 
 
 @pytest.fixture(scope="module")
@@ -92,13 +99,17 @@ def test_resolve_params_names_elements_globs_and_errors():
     assert len(knee) == 2 * 4 + 3 * 3 and knee[0].startswith("knee.")
     assert resolve_params(model, "knee.ACL") == ("knee.ACL_origin", "knee.ACL_insertion", "knee.ACL_length")
     assert resolve_params(model, "knee.*_length") == ("knee.ACL_length", "knee.PCL_length", "knee.MCL_length")
-    assert resolve_params(model, ("knee.ACL_length", "knee.ACL")) == ("knee.ACL_length", "knee.ACL_origin", "knee.ACL_insertion")
+    assert resolve_params(model, ("knee.ACL_length", "knee.ACL")) == (
+        "knee.ACL_length",
+        "knee.ACL_origin",
+        "knee.ACL_insertion",
+    )
     assert len(resolve_params(model, ("knee", "ankle"))) == len(knee) + 3 * 4 + 2 * 3
-    with pytest.raises(KeyError, match="valid names"):
+    with pytest.raises(gj.FittingError, match="valid names"):
         resolve_params(model, "knee.LCL_length")
-    with pytest.raises(KeyError, match="no joint"):
+    with pytest.raises(gj.FittingError, match="no joint"):
         resolve_params(model, "elbow")
-    with pytest.raises(ValueError, match="spherical|S joint|parallel"):
+    with pytest.raises(gj.FittingError, match="spherical|S joint|parallel"):
         resolve_params(gj.synthetic.subject_model("SPS"), "ankle")
 
 
@@ -136,7 +147,7 @@ def test_parametrisation_is_valid_by_construction():
 
 
 def test_gradient_matches_central_fd_for_every_constant(pps_noisy):
-    """d loss / d constant through gj.solve's implicit VJP vs central FD, 200 frames with
+    """d loss / d constant (reverse mode through the solver's implicit rule) vs central FD, 200 frames with
     noise and artefact, every knee and ankle constant (along a random direction of its own
     parameters), relative error <= 1e-5 (float64). Every scalar parameter one by one:
     ``python benchmarks/bench_gradient.py --fd full``."""
@@ -161,23 +172,32 @@ def test_gradient_matches_central_fd_for_every_constant(pps_noisy):
     an = np.array([g @ d for d in dirs])
     rel = np.abs(an - fd) / np.maximum(np.abs(fd), 1e-3 * np.max(np.abs(fd)))
     worst = int(np.argmax(rel))
-    print(f"FD check: {len(dirs)} constants, max rel error {rel.max():.2e} ({par.consts[worst].key}), median {np.median(rel):.1e}")
+    print(
+        f"FD check: {len(dirs)} constants, max rel error {rel.max():.2e} ({par.consts[worst].key}), median {np.median(rel):.1e}"
+    )
     assert rel.max() <= 1e-5, (par.consts[worst].key, an[worst], fd[worst])
 
 
 @pytest.mark.slow
 def test_forward_mode_layer_matches_solver_vjp_on_noisy_trial(pps_noisy):
-    """The forward-mode implicit layer of gojax.calibrate (what the optimiser uses) gives the
-    same derivatives as the solver's custom VJP, for every knee and ankle parameter."""
+    """The forward-mode Jacobian of the fit's residuals (what the optimiser uses) gives the
+    same gradient as reverse mode through marker_loss, for every knee and ankle parameter."""
     model, markers, par = pps_noisy["model"], pps_noisy["markers"], pps_noisy["par"]
     p0 = jnp.zeros(par.n)
     g = np.asarray(pps_noisy["vg"](p0)[1])
-    prob = _MarkerProblem(model=model, layout=par, markers=markers, q_init=jnp.full((200, 4, 12), jnp.nan),
-                          use=jnp.ones(200, bool), reg=jnp.asarray(0.0), settings=SETTINGS)
+    prob = MarkerProblem(
+        model=model,
+        layout=par,
+        markers=markers,
+        q_init=jnp.full((200, 4, 12), jnp.nan),
+        use=jnp.ones(200, bool),
+        reg=jnp.asarray(0.0),
+        solver=SOLVER,
+    )
 
     @jax.jit
     def grad_fwd(p):
-        r, lin, _ = jax.linearize(lambda z: _residuals(z, prob), p, has_aux=True)
+        r, lin, _ = jax.linearize(lambda z: residuals(z, prob), p, has_aux=True)
         J = jax.vmap(lin, out_axes=1)(jnp.eye(p.shape[0]))
         return 2.0 * J.T @ r
 
@@ -185,8 +205,19 @@ def test_forward_mode_layer_matches_solver_vjp_on_noisy_trial(pps_noisy):
 
 
 def test_gradient_costs_at_most_three_forward_solves(pps_noisy):
-    fwd, vg = pps_noisy["fwd"], pps_noisy["vg"]
-    p0 = jnp.zeros(pps_noisy["par"].n)
+    """With the KKT-Newton solve (the per-frame linear algebra that the implicit rule reuses),
+    value_and_grad costs at most 3 forward solves. (The default solver's rigid-segment SQP
+    forward solve is far cheaper than a KKT solve, so against it the ratio is larger, although
+    its value_and_grad costs less than one KKT solve: ``python benchmarks/bench_gradient.py``
+    with and without ``--solver kkt``.)"""
+    model, markers, par = pps_noisy["model"], pps_noisy["markers"], pps_noisy["par"]
+    kkt = gj.Solver(method=gj.KKTNewton(), fallback=())
+
+    def loss(p):
+        return marker_loss(par.apply(model, p), markers, kkt)
+
+    fwd, vg = jax.jit(loss), jax.jit(jax.value_and_grad(loss))
+    p0 = jnp.zeros(par.n)
     jax.block_until_ready(fwd(p0))
     jax.block_until_ready(vg(p0))
     t_f, t_g = np.inf, np.inf
@@ -202,22 +233,22 @@ def test_gradient_costs_at_most_three_forward_solves(pps_noisy):
 
 
 @pytest.mark.slow
-def test_solve_differentiable_q_matches_solver_vjp():
-    """q of the forward-mode layer: reverse-mode gradient equals the solver's custom VJP."""
+def test_solved_q_forward_mode_matches_reverse_mode():
+    """q of gojax.solver.solve_arrays through the one implicit rule: the forward-mode
+    derivative (what the Levenberg-Marquardt Jacobian uses) equals the reverse-mode one."""
     model, trial, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=20, noise_mm=1.0, sta_mm=3.0, seed=3)
     m = jnp.asarray(as_marker_array(trial, model))
     par = parametrisation(model, "knee.*_length")
     w = jnp.asarray(np.random.default_rng(0).normal(size=(20, 4, 12)))
 
-    def via_layer(p):
-        q, _ = solve_differentiable(par.apply(model, p), SETTINGS, m)
-        return jnp.sum(w * q)
-
-    def via_solver(p):
-        return jnp.sum(w * jnp.nan_to_num(gj.solver._solve_arrays(par.apply(model, p), SETTINGS, m, None).q))
+    def f(p):
+        sol = solve_arrays(par.apply(model, p), SOLVER, m, None)
+        return jnp.sum(w * jnp.where(sol.converged[:, None, None], sol.q, 0.0))
 
     p0 = jnp.zeros(par.n)
-    np.testing.assert_allclose(jax.jit(jax.grad(via_layer))(p0), jax.jit(jax.grad(via_solver))(p0), rtol=1e-10, atol=1e-12)
+    reverse = jax.jit(jax.grad(f))(p0)
+    forward = jax.jit(jax.jacfwd(f))(p0)
+    np.testing.assert_allclose(forward, reverse, rtol=1e-10, atol=1e-12)
 
 
 # --------------------------------------------------------------------------- synthetic recovery (acceptance)
@@ -226,14 +257,16 @@ def test_solve_differentiable_q_matches_solver_vjp():
 def test_recovery_of_ligament_lengths(sps_clean, capsys):
     model, trial, _ = sps_clean
     start, _ = _perturbed(model, np.random.default_rng(0), points_mm=0.0)
-    cal, hist = gj.calibrate(start, trial, params="knee.*_length", regularisation=0.0, steps=15, initial="markers")
+    cal, hist = fit_mechanism(start, trial, params="knee.*_length", regularisation=0.0, steps=15, initial="markers")
     out = capsys.readouterr().out
-    assert "calibrate [" in out and "loss" in out  # the progress bar
+    assert "fit_mechanism [" in out and "loss" in out  # the progress bar
     true = gj.mechanism_constants(model, "knee")
     got = gj.mechanism_constants(cal, "knee")
     for lig in LIGAMENTS:
         err = abs(float(got[f"{lig}_length"]) - float(true[f"{lig}_length"]))
-        print(f"{lig} length error {err:.2e} mm (started {abs(float(gj.mechanism_constants(start, 'knee')[f'{lig}_length']) - float(true[f'{lig}_length'])):.2f} mm off)")
+        print(
+            f"{lig} length error {err:.2e} mm (started {abs(float(gj.mechanism_constants(start, 'knee')[f'{lig}_length']) - float(true[f'{lig}_length'])):.2f} mm off)"
+        )
         assert err < 0.1
     name = next(iter(hist.after))
     assert hist.after[name]["rms_mm"] < 1e-3 < hist.before[name]["rms_mm"]
@@ -254,8 +287,15 @@ def test_recovery_with_attachment_points(sps_clean):
     back within 0.5 mm; the undetermined ones are reported with why."""
     model, trial, _ = sps_clean
     start, ch = _perturbed(model, np.random.default_rng(1), points_mm=3.0)
-    cal, hist = gj.calibrate(start, trial, params=("knee.ACL", "knee.PCL", "knee.MCL"), regularisation=0.0, steps=40,
-                             initial="markers", progress=False)
+    cal, hist = fit_mechanism(
+        start,
+        trial,
+        params=("knee.ACL", "knee.PCL", "knee.MCL"),
+        regularisation=0.0,
+        steps=40,
+        initial="markers",
+        progress=False,
+    )
     name = next(iter(hist.after))
     before, after = hist.before[name]["rms_mm"], hist.after[name]["rms_mm"]
     print(f"marker RMS {before:.3f} -> {after:.4f} mm")
@@ -280,17 +320,25 @@ def test_recovery_with_attachment_points(sps_clean):
     assert all(hist.valid.values())
 
 
-def test_noise_and_artefact_calibration_reduces_error_against_truth():
-    model, trial, truth = gj.synthetic.walking_trial(joints="SPS", n_frames=N_RECOVERY, noise_mm=1.0, sta_mm=5.0, seed=2)
+def test_fit_with_noise_and_artefact_reduces_error_against_truth():
+    model, trial, truth = gj.synthetic.walking_trial(
+        joints="SPS", n_frames=N_RECOVERY, noise_mm=1.0, sta_mm=5.0, seed=2
+    )
     start, _ = _perturbed(model, np.random.default_rng(4), points_mm=0.0)
-    cal, hist = gj.calibrate(start, trial, params="knee.*_length", regularisation=0.0, steps=15, initial="markers",
-                             progress=False)
+    cal, hist = fit_mechanism(
+        start, trial, params="knee.*_length", regularisation=0.0, steps=15, initial="markers", progress=False
+    )
     true = gj.mechanism_constants(model, "knee")
-    e0 = np.array([float(gj.mechanism_constants(start, "knee")[f"{lg}_length"]) - float(true[f"{lg}_length"]) for lg in LIGAMENTS])
-    e1 = np.array([float(gj.mechanism_constants(cal, "knee")[f"{lg}_length"]) - float(true[f"{lg}_length"]) for lg in LIGAMENTS])
+    e0 = np.array(
+        [float(gj.mechanism_constants(start, "knee")[f"{lg}_length"]) - float(true[f"{lg}_length"]) for lg in LIGAMENTS]
+    )
+    e1 = np.array(
+        [float(gj.mechanism_constants(cal, "knee")[f"{lg}_length"]) - float(true[f"{lg}_length"]) for lg in LIGAMENTS]
+    )
+
     # kinematics against the true bone motion
     def knee_error(m):
-        sol = gj.solve(m, trial, SETTINGS)
+        sol = gj.solve(m, trial, SOLVER)
         a = np.asarray(gj.joint_kinematics(m, sol.q).angles["knee"])
         b = np.asarray(gj.joint_kinematics(model, truth.q).angles["knee"])
         return float(np.sqrt(np.nanmean((a - b) ** 2)))
@@ -307,28 +355,36 @@ def test_regularisation_pulls_towards_the_prior(sps_clean):
     model, trial, _ = sps_clean
     start, _ = _perturbed(model, np.random.default_rng(0), points_mm=0.0)
     # prior = the truth: with a strong regularisation the lengths go there even without data pull
-    cal, hist = gj.calibrate(start, trial, params="knee.*_length", regularisation=1e3, steps=15, initial="markers",
-                             prior=model, progress=False)
+    cal, hist = fit_mechanism(
+        start,
+        trial,
+        params="knee.*_length",
+        regularisation=1e3,
+        steps=15,
+        initial="markers",
+        prior=model,
+        progress=False,
+    )
     assert hist.reg_loss[-1] < hist.reg_loss[0]
     true = gj.mechanism_constants(model, "knee")
     got = gj.mechanism_constants(cal, "knee")
     assert max(abs(float(got[f"{lg}_length"]) - float(true[f"{lg}_length"])) for lg in LIGAMENTS) < 0.1
 
 
-def test_calibrate_argument_errors(sps_clean):
+def test_fit_mechanism_argument_errors(sps_clean):
     model, trial, _ = sps_clean
-    with pytest.raises(ValueError, match="trials"):
-        gj.calibrate(model, None, params="knee.ACL_length")
-    with pytest.raises(ValueError, match="regularisation"):
-        gj.calibrate(model, trial, params="knee.ACL_length", regularisation=-1.0)
-    with pytest.raises(ValueError, match="unknown loss"):
-        gj.calibrate(model, trial, params="knee.ACL_length", loss="angles")
-    with pytest.raises(ValueError, match="optimizer"):
-        gj.calibrate(model, trial, params="knee.ACL_length", optimizer="adam")
-    with pytest.raises(TypeError, match="build_model"):
-        gj.calibrate(trial, trial)
-    with pytest.raises(ValueError, match="spherical|parallel"):
-        gj.calibrate(model, trial, params="ankle")
+    with pytest.raises(gj.InputError, match="trials"):
+        fit_mechanism(model, None, params="knee.ACL_length")
+    with pytest.raises(gj.InputError, match="regularisation"):
+        fit_mechanism(model, trial, params="knee.ACL_length", regularisation=-1.0)
+    with pytest.raises(gj.InputError, match="unknown loss"):
+        fit_mechanism(model, trial, params="knee.ACL_length", loss="angles")
+    with pytest.raises(gj.InputError, match="optimizer"):
+        fit_mechanism(model, trial, params="knee.ACL_length", optimizer="adam")
+    with pytest.raises(gj.InputError, match="build_model"):
+        fit_mechanism(trial, trial)
+    with pytest.raises(gj.FittingError, match="spherical|parallel"):
+        fit_mechanism(model, trial, params="ankle")
 
 
 # --------------------------------------------------------------------------- application: eq. (6) ankle vs Di Gregorio
@@ -344,15 +400,17 @@ def _digregorio_model(model):
 def test_equation6_ankle_fitted_to_digregorio_path():
     model = gj.synthetic.subject_model("PPS")
     flex = np.linspace(-30.0, 20.0, 21)
-    target = gj.PathTarget.from_model(_digregorio_model(model), "ankle", flex, source="Di Gregorio 2007")
-    cal, hist = gj.calibrate(model, None, params="ankle", loss=target, regularisation=0.0, steps=40, progress=False)
+    target = PathTarget.from_model(_digregorio_model(model), "ankle", flex, source="Di Gregorio 2007")
+    cal, hist = fit_mechanism(model, None, params="ankle", loss=target, regularisation=0.0, steps=40, progress=False)
     b, a = hist.before[next(iter(hist.before))], hist.after[next(iter(hist.after))]
-    print(f"eq-6 ankle vs Di Gregorio path: {b['angle_rms_deg']:.3f} -> {a['angle_rms_deg']:.4f} deg, "
-          f"{b['displacement_rms_mm']:.3f} -> {a['displacement_rms_mm']:.4f} mm")
+    print(
+        f"eq-6 ankle vs Di Gregorio path: {b['angle_rms_deg']:.3f} -> {a['angle_rms_deg']:.4f} deg, "
+        f"{b['displacement_rms_mm']:.3f} -> {a['displacement_rms_mm']:.4f} mm"
+    )
     assert b["angle_rms_deg"] > 0.5 and b["displacement_rms_mm"] > 0.2
     assert a["angle_rms_deg"] < 0.1 * b["angle_rms_deg"] and a["displacement_rms_mm"] < 0.1 * b["displacement_rms_mm"]
     assert all(hist.valid.values()) and a["n_converged"] == len(flex)
-    # the calibrated mechanism's own host path agrees
+    # the fitted mechanism's own host path agrees
     p2 = gj.mechanism_path(cal, "ankle", flex)
     assert np.all(p2.converged)
     assert np.sqrt(np.mean((p2.angles[:, 1:] - target.angles[:, 1:]) ** 2)) < 0.1 * b["angle_rms_deg"]
@@ -383,13 +441,13 @@ def test_passive_path_gradient_matches_fd():
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6 * np.max(np.abs(fd)))
 
 
-# --------------------------------------------------------------------------- real data (gojax calibrate)
+# --------------------------------------------------------------------------- real data (gojax fit)
 
 
-def test_calibrate_files_on_real_data(tmp_path):
+def test_fit_mechanism_files_on_real_data(tmp_path):
     static = shared_data("c3dorg_ist_static_gait", "Static_Pose.c3d")
     gait = shared_data("c3dorg_ist_static_gait", "Gait_with_EMG.c3d")
-    res = gj.calibrate_files(static, [gait], model="SPS", params=("knee",), out=tmp_path, steps=6, progress=False)
+    res = fit_mechanism_files(static, [gait], model="SPS", params=("knee",), out=tmp_path, steps=6, progress=False)
     hist = res["history"]
     name = next(iter(hist.after))
     before, after = hist.before[name]["rms_mm"], hist.after[name]["rms_mm"]

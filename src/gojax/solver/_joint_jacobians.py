@@ -1,0 +1,169 @@
+"""Jacobians of the joint constraints for the rigid-segment SQP (:class:`gojax.RigidSQP`).
+
+Primitives are grouped by class and static fields so that one vmapped call evaluates each
+group. Every built-in primitive is a polynomial of degree 1 or 2 in ``Q``
+(:attr:`~gojax.JointConstraint.degree`), so its Jacobian is ``J0 + H0 Q`` with ``J0`` and
+the constant Hessian ``H0`` taken by autodiff once per solve; a primitive that declares no
+degree is differentiated (reverse mode) at every iterate. The chain rule then takes each
+Jacobian from natural coordinates to the segments' rigid motions (rotation about the marker
+centroid, translation; rad and m).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ..geometry import _natural as natural
+from ..model._model import Model
+
+__all__ = ["joint_jacobian", "joint_groups", "group_jacobians"]
+
+
+def _primitive_groups(model: Model):
+    """Joint-constraint primitives grouped by class and static fields (segment indices),
+    each group's array constants stacked along a new leading axis, so that one vmapped
+    call evaluates the group (fewer operations to trace and compile than one call per
+    primitive). Returns ``[(stacked, static, touched segments, rows, degree)]`` where
+    ``rows`` are the positions of the group's equations in the model's joint-equation order
+    and ``degree`` is the primitives' polynomial degree (:class:`~gojax.JointConstraint`)."""
+    groups: dict = {}
+    row = 0
+    for j in model.joints:
+        for prim in j.constraints:
+            arrays, static = eqx.partition(prim, eqx.is_array)
+            key = (
+                type(prim),
+                jax.tree_util.tree_structure(arrays),
+                jax.tree_util.tree_structure(static),
+                _static_key(static),
+            )
+            g = groups.setdefault(key, {"arrays": [], "static": static, "rows": [], "prim": prim})
+            g["arrays"].append(arrays)
+            g["rows"].append(np.arange(row, row + prim.n_equations))
+            row += prim.n_equations
+    out = []
+    for g in groups.values():
+        stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *g["arrays"])
+        degree = getattr(type(g["prim"]), "degree", None)
+        out.append((stacked, g["static"], _touched(g["prim"], model.n_segments), np.stack(g["rows"]), degree))
+    return out, row
+
+
+def _static_key(static) -> str:
+    return repr(jax.tree_util.tree_leaves(static)) + repr(jax.tree_util.tree_structure(static))
+
+
+def _touched(primitive, n_segments: int) -> tuple[int, ...]:
+    try:
+        segs = tuple(sorted(set(int(s) for s in primitive.segments)))
+    except NotImplementedError:
+        segs = tuple(range(n_segments))
+    return segs
+
+
+def _gradient_to_motion(G, qs, cs):
+    """Chain rule from a gradient ``G [..., 12]`` with respect to one segment's natural
+    coordinates ``(u, rP, rD, w)`` to its motion ``xi = (omega, delta)`` about ``cs``:
+    ``d/d omega = u x G_u + (rP - c) x G_rP + (rD - c) x G_rD + w x G_w`` and
+    ``d/d delta = G_rP + G_rD``."""
+    u, rP, rD, w = natural.split(qs)
+    gu, gP, gD, gw = G[..., 0:3], G[..., 3:6], G[..., 6:9], G[..., 9:12]
+    omega = natural.cross(u, gu) + natural.cross(rP - cs, gP) + natural.cross(rD - cs, gD) + natural.cross(w, gw)
+    return jnp.concatenate([omega, gP + gD], axis=-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class _JointGroup:
+    """One group of joint-constraint primitives (:func:`_primitive_groups`), ready for the
+    solver loop: its residual function of the touched segments' coordinates and, for
+    primitives of degree 1 or 2, the constants ``phi0 = Phi(0)``, ``J0 = dPhi/dx (0)`` ``[k, 12 t]`` and
+    ``H0 = d2Phi/dx2`` ``[k, 12 t, 12 t]`` (degree 2 only; autodiff, once), so that the
+    Jacobian at ``x`` is ``J0 + H0 x`` exactly (``x``: the touched segments' natural coordinates, flattened)."""
+
+    stacked: object  # the primitives' array fields, stacked
+    static: object  # their static fields (segment indices)
+    segments: tuple[int, ...]
+    rows: np.ndarray
+    n_segments: int
+    phi0: Array | None = None
+    J0: Array | None = None
+    H0: Array | None = None
+
+    def residuals(self, x: Float[Array, " n"], q: Float[Array, "S 12"]) -> Float[Array, " k"]:
+        """The group's residuals with the touched segments' coordinates ``x`` [12 t] and
+        the other segments' from ``q`` (which quadratic primitives do not read)."""
+        t = len(self.segments)
+        qt = x.reshape(t, 12)
+        qq = jnp.stack([qt[self.segments.index(s)] if s in self.segments else q[s] for s in range(self.n_segments)])
+        return jax.vmap(lambda a: eqx.combine(a, self.static)(qq))(self.stacked).reshape(-1)
+
+
+def joint_groups(model: Model) -> list[_JointGroup]:
+    groups, _ = _primitive_groups(model)
+    out = []
+    S = model.n_segments
+    for stacked, static, segs, rows, degree in groups:
+        g = _JointGroup(stacked, static, segs, rows.reshape(-1), S)
+        if degree in (1, 2):
+            x0, q0 = jnp.zeros(12 * len(segs)), jnp.zeros((S, 12))
+            g = dataclasses.replace(
+                g,
+                phi0=g.residuals(x0, q0),
+                J0=jax.jacrev(g.residuals)(x0, q0),
+                H0=jax.hessian(g.residuals)(x0, q0) if degree == 2 else None,
+            )
+        out.append(g)
+    return out
+
+
+def group_jacobians(model: Model, q: Float[Array, "F S 12"], c: Float[Array, "F S 3"], groups=None):
+    """Per group of primitives (:func:`_joint_groups`, made from ``model`` unless given):
+    residuals ``[F, k]``, Jacobian ``[F, k, t, 6]`` with respect to the motions of the ``t``
+    segments the group touches, those segments, and the rows of the group's equations in
+    the model's order. Groups of degree 1 or 2 use their constant derivatives (``J0`` or
+    ``J0 + H0 x``); the others reverse-mode autodiff at ``q``."""
+    F = q.shape[0]
+    out = []
+    for g in joint_groups(model) if groups is None else groups:
+        idx = np.asarray(g.segments)
+        x = q[:, idx].reshape(F, -1)
+        if g.H0 is not None:
+            # Phi(x) = Phi(0) + J0 x + x^T H0 x / 2 exactly; with G = J0 + H0 x that is
+            # Phi(0) + (J0 x + G x) / 2 (rounding ~1e-16 |x|^2, far below the tolerances)
+            G = g.J0 + jnp.einsum("kab,fb->fka", g.H0, x)
+            phi = g.phi0 + 0.5 * (x @ g.J0.T + jnp.einsum("fka,fa->fk", G, x))
+        elif g.J0 is not None:  # linear: Phi(x) = Phi(0) + J0 x
+            G = jnp.broadcast_to(g.J0, (F,) + g.J0.shape)
+            phi = g.phi0 + x @ g.J0.T
+        else:
+            fixed = jax.lax.stop_gradient(q)
+            phi = jax.vmap(g.residuals)(x, fixed)
+            G = jax.vmap(jax.jacrev(g.residuals))(x, fixed)
+        G = G.reshape(F, G.shape[1], len(idx), 12)
+        J = _gradient_to_motion(G, q[:, None, idx], c[:, None, idx])  # [F, k, t, 6]
+        out.append((phi, J, g.segments, g.rows))
+    return out
+
+
+def joint_jacobian(model: Model, q: Float[Array, "F S 12"], c: Float[Array, "F S 3"]):
+    """Joint-constraint residuals ``[F, Cj]`` and their Jacobian ``[F, Cj, S, 6]`` with
+    respect to the segment motions ``xi`` about the centroids ``c`` (model order):
+    reverse-mode autodiff of each group of primitives with respect to the natural
+    coordinates of the segments it touches, then :func:`_gradient_to_motion`."""
+    F, S = q.shape[:2]
+    groups = group_jacobians(model, q, c)
+    if not groups:
+        return jnp.zeros((F, 0), q.dtype), jnp.zeros((F, 0, S, 6), q.dtype)
+    phis, jacs, order = [], [], []
+    for phi, J, segs, rows in groups:
+        phis.append(phi)
+        jacs.append(jnp.zeros((F, phi.shape[1], S, 6), q.dtype).at[:, :, np.asarray(segs)].set(J))
+        order.append(rows)
+    inverse = np.argsort(np.concatenate(order))
+    return jnp.concatenate(phis, axis=1)[:, inverse], jnp.concatenate(jacs, axis=1)[:, inverse]
