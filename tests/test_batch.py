@@ -58,7 +58,7 @@ def test_sharded_path_equals_the_single_device_path():
         sols = gj.solve(model, [a, b]) + gj.solve([heavy, model], [a, a])
         for sol, tr, mdl in zip(sols, [a, b, a, a], [model, model, heavy, model]):
             assert len(sol.q.sharding.device_set) == 2, sol.q.sharding
-            ref = gj.solve(mdl, tr)
+            ref = gj.solve(mdl, tr, devices=jax.devices()[:1])
             assert len(ref.q.sharding.device_set) == 1
             assert bool(np.all(sol.converged)), sol.report()
             d = float(np.max(np.abs(np.asarray(sol.q) - np.asarray(ref.q))))

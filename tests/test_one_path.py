@@ -18,6 +18,9 @@ import gojax as gj
 from conftest import shared_data
 from gojax.cli import main
 
+# one worker solves the shared real trials, so that its compiled programs serve both modules
+pytestmark = pytest.mark.xdist_group("real_trials")
+
 #: marker RMS (mm) printed by ``gojax solve`` 0.1.0 on each pair, per joint model
 PREVIOUS_RMS_MM = {
     "subject01": {"SSS": 5.12, "USS": 5.46, "PSS": 6.25, "SHS": 6.07, "SPS": 8.43, "UHS": 6.57, "PPS": 11.50},

@@ -17,7 +17,10 @@ BLOCKS = re.findall(r"```python\n(.*?)```", README, flags=re.S)
 
 def test_the_readme_has_examples():
     assert len(BLOCKS) >= 3
-    assert README.splitlines()[2].startswith('pip install ".[dev]" && gojax demo')
+    first = [line for line in README.splitlines() if line.strip() and not line.startswith(("#", "```"))][:2]
+    assert first[0].startswith('pip install ".[dev]" && gojax demo'), first  # install and run the main job
+    assert first[1].startswith("python -m pytest -n 2"), first  # the tests, as .ci/run calls them
+    assert "python -m pytest -n 2" in (ROOT / ".ci" / "run").read_text()
 
 
 @pytest.mark.parametrize("k", range(len(BLOCKS)))

@@ -19,6 +19,9 @@ from gojax import subject
 from gojax.solver import SUCCESS, TOO_FEW_MARKERS
 from gojax.subject import _landmarks
 
+# one worker solves the shared real trials, so that its compiled programs serve both modules
+pytestmark = pytest.mark.xdist_group("real_trials")
+
 DATASETS = {
     "opensim": (
         ("opensim_gait2354_subject01", "subject01_static.trc"),

@@ -80,7 +80,7 @@ def test_marker_moments_give_the_gradient_and_gauss_newton_hessian():
 def test_joint_jacobian_matches_central_differences(joints):
     model, q, m, w = _frame(joints)
     c = q[..., 3:6] + 0.01  # any rotation centre
-    phi, J = sqp.joint_jacobian(model, q, c)
+    phi, J = gj.solver.joint_jacobian(model, q, c)
     joint = lambda qq: jnp.concatenate([j(qq) for j in model.joints])  # noqa: E731
     np.testing.assert_allclose(np.asarray(phi[0]), np.asarray(joint(q[0])), atol=1e-15)
     h = 1e-6

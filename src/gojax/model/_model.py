@@ -152,6 +152,7 @@ class Model(eqx.Module):
                 names += [f"{j.name}:{label}" + (f"[{e}]" if c.n_equations > 1 else "") for e in range(c.n_equations)]
         return tuple(names)
 
+    @float64
     def with_weights(self, weights) -> Model:
         """A copy with new marker weights ``[M]`` (or a dict label -> weight)."""
         if isinstance(weights, dict):

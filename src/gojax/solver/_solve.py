@@ -85,14 +85,13 @@ def _staged(model: Model, solver: Solver) -> bool:
 
 
 def _concrete(model: Model, solver: Solver, markers: np.ndarray, q_init, sharding) -> tuple[Solution, int]:
-    """Padded, staged solve of concrete arrays; the fallback where needed. Returns the
-    solution of the padded problem (cut back by the caller) and the fallback frame count."""
+    """Staged solve of concrete (padded) arrays, the fallback where needed. Returns the
+    solution and the number of frames the fallback re-solved in the final stage."""
     main = dataclasses.replace(solver, fallback=())
-    put = (lambda a: jax.device_put(jnp.asarray(a), sharding)) if sharding is not None else jnp.asarray
-    m = put(markers)
-    if _staged(model, solver):
-        first, _ = _with_fallback(spherical_version(model), solver, main, m, q_init)
-        q_init = jnp.where(first.converged[:, None, None], first.q, jnp.nan) if q_init is None else q_init
+    m = jax.device_put(jnp.asarray(markers), sharding) if sharding is not None else jnp.asarray(markers)
+    if q_init is None and _staged(model, solver):
+        first, _ = _with_fallback(spherical_version(model), solver, main, m, None)
+        q_init = jnp.where(first.converged[:, None, None], first.q, jnp.nan)
     return _with_fallback(model, solver, main, m, q_init)
 
 
@@ -194,9 +193,9 @@ def _solve_many(models, trials: list, solver: Solver, devices, q_inits=None) -> 
     markers = [np.asarray(as_marker_array(t, m), float) for t, m in zip(trials, model_list)]
     q_inits = q_inits or [None] * len(trials)
     groups: list[tuple[Model, list[int]]] = []
-    for k, m in enumerate(model_list):
+    for k, m in enumerate(model_list):  # trials of one model share a call; a trial with a q_init has its own
         for rep, members in groups:
-            if q_inits[k] is None and _same_model(m, rep):
+            if q_inits[k] is None and q_inits[members[0]] is None and _same_model(m, rep):
                 members.append(k)
                 break
         else:

@@ -2,6 +2,7 @@
 
 from ._compare import (
     ANGLE_COLUMNS,
+    CYCLE,
     DISPLACEMENT_COLUMNS,
     PAIRS,
     ModelComparison,
@@ -18,6 +19,7 @@ from ._report import markdown_table, write_figures, write_tables, write_validati
 __all__ = [
     "synthetic",
     "PAIRS",
+    "CYCLE",
     "ANGLE_COLUMNS",
     "DISPLACEMENT_COLUMNS",
     "ModelComparison",

@@ -25,6 +25,7 @@ from ..solver import Solution, release_compiled_if_needed, solve
 
 __all__ = [
     "PAIRS",
+    "CYCLE",
     "ANGLE_COLUMNS",
     "DISPLACEMENT_COLUMNS",
     "ModelComparison",
