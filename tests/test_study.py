@@ -10,6 +10,9 @@ import gojax as gj
 from gojax import study
 from gojax.study import run_demo
 
+# one worker runs the module, so that its module-scoped demo runs once
+pytestmark = pytest.mark.xdist_group("study_demo")
+
 
 def test_normalise_to_cycle_closed_form():
     t = np.linspace(0.0, 3.0, 301)
