@@ -1,3 +1,5 @@
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -5,8 +7,16 @@ import pytest
 
 import gojax as gj
 
+
+def _session_cache_dir() -> Path:
+    """One persistent compilation cache per test session, shared by its xdist workers (they
+    compile many of the same solvers: a program one worker compiled, the other loads)."""
+    run = os.environ.get("PYTEST_XDIST_TESTRUNUID") or f"pid{os.getpid()}"
+    return Path(tempfile.gettempdir()) / f"gojax-test-cache-{run}"
+
+
 # the tests compute with JAX on gojax's results: float64 for the whole process, as a user would
-gj.configure(x64=True)
+gj.configure(x64=True, cache=_session_cache_dir())
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 
