@@ -13,16 +13,43 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ..model._joint_models import spherical_version
 from ..model._model import Model, _frame_constraints, _frame_markers
 from ._implicit import implicit_solution
 from ._initial import check_segments_have_markers, initial_pose
 from ._moments import marker_moments
 from ._newton import batched, kkt_residual
-from ._results import SUCCESS, TOO_FEW_MARKERS, Solution
+from ._results import NONFINITE, SUCCESS, TOO_FEW_MARKERS, Solution
 from ._settings import RigidSQP, Solver
 from ._sqp import solve_sqp
 
-__all__ = ["solve_arrays", "take_where"]
+__all__ = ["solve_arrays", "take_where", "is_staged"]
+
+
+def is_staged(model: Model, solver: Solver) -> bool:
+    """Whether :func:`solve_arrays` starts from the spherical first stage (without ``q_init``)."""
+    if solver.staged == "auto":
+        return any(j.kind == "P" for j in model.joints)
+    return solver.staged == "always"
+
+
+def _spherical_start(model: Model, solver: Solver, q0, m, weights, moments):
+    """A few steps of ``model`` with spherical knee and ankle from ``q0``: the start of the
+    final solve (frames whose steps failed keep ``q0``)."""
+    start = solver.spherical_start
+    q, _, code, _ = solve_sqp(
+        spherical_version(model),
+        q0,
+        m,
+        weights,
+        constraint_tol=solver.constraint_tol,
+        step_tol=start.step_tol,
+        max_steps=start.max_steps,
+        chunk_frames=start.chunk_frames,
+        max_step=start.max_step,
+        moments=moments,
+    )
+    return jnp.where((code != NONFINITE)[:, None, None], q, q0)
 
 
 def _kkt_G(x, theta):
@@ -63,11 +90,13 @@ def _run_method(model, solver: Solver, method, q0, lam0, m, weights, moments):
 def solve_arrays(
     model: Model, solver: Solver, markers: Float[Array, "F M 3"], q_init: Float[Array, "F S 12"] | None
 ) -> Solution:
-    """Solve every frame of ``markers`` (metres, the model's order, NaN missing) with
-    ``solver.method`` and then, in turn, each of ``solver.fallback`` on the frames not yet
+    """Solve every frame of ``markers`` (metres, the model's order, NaN missing), from the
+    marker-based guess (for a staged model, :func:`is_staged`, moved by the spherical first
+    stage), with ``solver.method`` and then, in turn, each of ``solver.fallback`` on the frames not yet
     converged (each under ``lax.cond``: it runs only when some frame needs it).
 
-    ``q_init`` (NaN rows: the marker-based guess) only starts the iterations. The returned
+    ``q_init`` (NaN rows: the marker-based guess) only starts the iterations, and replaces
+    the spherical first stage. The returned
     ``q`` is differentiable in the model's constants and the markers, by implicit
     differentiation of each frame's KKT conditions (:func:`implicit_solution`).
     """
@@ -96,6 +125,8 @@ def solve_arrays(
     moments = jax.tree_util.tree_map(
         lambda a, b: jnp.where(frame_ok.reshape((F,) + (1,) * (a.ndim - 1)), a, b), moments, moments_stand_in
     )  # the moments of the markers solved (stand-ins included), computed once
+    if q_init is None and is_staged(model, solver):
+        q0 = _spherical_start(model, solver, q0, m, weights, moments)
     lam0 = jnp.zeros((F, model.n_constraints), dtype=q0.dtype)
 
     out = _run_method(model, solver, solver.method, q0, lam0, m, weights, moments)

@@ -120,9 +120,14 @@ class Solver(eqx.Module):
             Outside ``jax.jit`` they are compiled and run only when some frame needs them.
         constraint_tol: a frame converged when ``max |Phi| <=`` this (mixed units: m, m^2,
             unitless; see ``Model.constraint_names``).
-        staged: "auto" (default): a model with a parallel mechanism (P) is first solved
-            with spherical knee and ankle, and that solution starts the final solve, so
-            that no frame lands on a wrong assembly branch; "always" or "never".
+        staged: "auto" (default): for a model with a parallel mechanism (P), every frame
+            first takes a few steps of the same model with spherical knee and ankle
+            (:attr:`spherical_start`), which bring the segments together about shared
+            joint centres, and the final solve starts there, so that no frame lands on a
+            wrong assembly branch; "always" or "never". Skipped when ``q_init`` is given.
+        spherical_start: the :class:`RigidSQP` settings of that first stage: a start, not
+            an answer, so a few loose steps (in the same compiled program as the final
+            solve, sharing its marker moments and marker-based guess).
         padding: :class:`Padding` of the trial (outside ``jax.jit`` only).
     """
 
@@ -130,6 +135,7 @@ class Solver(eqx.Module):
     fallback: tuple[KKTNewton | AugmentedLagrangian, ...] = (KKTNewton(), AugmentedLagrangian())
     constraint_tol: float = eqx.field(static=True, default=1e-10)
     staged: str = eqx.field(static=True, default="auto")
+    spherical_start: RigidSQP = RigidSQP(step_tol=1e-4, max_steps=5)
     padding: Padding = Padding()
 
     def __check_init__(self):
@@ -142,5 +148,7 @@ class Solver(eqx.Module):
                 raise InputError(
                     f"Solver.fallback holds per-frame methods (gj.KKTNewton(), gj.AugmentedLagrangian()), got {f!r}"
                 )
+        if not isinstance(self.spherical_start, RigidSQP):
+            raise InputError(f"Solver.spherical_start must be a gj.RigidSQP(), got {self.spherical_start!r}")
         if self.staged not in ("auto", "always", "never"):
             raise InputError(f"Solver.staged must be 'auto', 'always' or 'never', got {self.staged!r}")

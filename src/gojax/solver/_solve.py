@@ -4,9 +4,9 @@
 
 1. the trial's markers in the model's order; model markers that the trial lacks are
    missing in every frame (and a warning names them);
-2. for a model with a parallel mechanism, a first solve with spherical knee and ankle
-   whose solution starts the final one (:attr:`Solver.staged`), so that no frame lands
-   on a wrong assembly branch;
+2. for a model with a parallel mechanism, a few first steps with spherical knee and ankle
+   that start the final solve (:attr:`Solver.staged`, in the same compiled program), so
+   that no frame lands on a wrong assembly branch;
 3. the trial padded (:mod:`gojax.solver._padding`) so that trials of any length and marker
    set share one compiled program per joint model;
 4. the fast method on every frame and, outside ``jax.jit``, the fallback methods compiled
@@ -35,9 +35,8 @@ from jaxtyping import Array, Float
 
 from .._config import float64
 from .._errors import InputError
-from ..model._joint_models import spherical_version
 from ..model._model import Model
-from ._core import solve_arrays
+from ._core import is_staged, solve_arrays
 from ._markers import as_marker_array
 from ._padding import frame_bucket, pad_markers, padded_model
 from ._results import SUCCESS, TOO_FEW_MARKERS, Solution, Timing
@@ -78,21 +77,11 @@ def _traced(*trees) -> bool:
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(trees))
 
 
-def _staged(model: Model, solver: Solver) -> bool:
-    if solver.staged == "auto":
-        return any(j.kind == "P" for j in model.joints)
-    return solver.staged == "always"
-
-
 def _concrete(model: Model, solver: Solver, markers: np.ndarray, q_init, sharding) -> tuple[Solution, int]:
-    """Staged solve of concrete (padded) arrays, the fallback where needed. Returns the
-    solution and the number of frames the fallback re-solved in the final stage."""
-    main = dataclasses.replace(solver, fallback=())
+    """The solve of concrete (padded) arrays, the fallback methods where needed. Returns the
+    solution and the number of frames the fallback re-solved."""
     m = jax.device_put(jnp.asarray(markers), sharding) if sharding is not None else jnp.asarray(markers)
-    if q_init is None and _staged(model, solver):
-        first, _ = _with_fallback(spherical_version(model), solver, main, m, None)
-        q_init = jnp.where(first.converged[:, None, None], first.q, jnp.nan)
-    return _with_fallback(model, solver, main, m, q_init)
+    return _with_fallback(model, solver, dataclasses.replace(solver, fallback=()), m, q_init)
 
 
 def _with_fallback(model, solver: Solver, main: Solver, m, q_init) -> tuple[Solution, int]:
@@ -176,11 +165,7 @@ def solve(
             raise InputError(f"q_init must have shape {(F, model.n_segments, 12)}, got {q_init.shape}")
     if _traced(model, markers, q_init):
         # inside jit/grad/vmap: one program, fallbacks under lax.cond, no padding
-        q0 = q_init
-        if q0 is None and _staged(model, solver):
-            first = solve_arrays(spherical_version(model), solver, markers, None)
-            q0 = jnp.where(first.converged[:, None, None], first.q, jnp.nan)
-        return solve_arrays(model, solver, jnp.asarray(markers), q0)
+        return solve_arrays(model, solver, jnp.asarray(markers), q_init)
     return _solve_many([model], [markers], solver, devices, q_inits=[q_init])[0]
 
 
@@ -224,7 +209,7 @@ def _solve_many(models, trials: list, solver: Solver, devices, q_inits=None) -> 
         timing = Timing(
             seconds=time.perf_counter() - t0,
             compile_seconds=getattr(_compile_clock, "seconds", 0.0),
-            staged=_staged(model, solver) and q0 is None,
+            staged=is_staged(model, solver) and q0 is None,
             fallback_frames=n_fallback,
         )
         bounds = np.cumsum([0] + counts)
