@@ -18,8 +18,8 @@ or ``--solver kkt``: ``gj.Solver(method=gj.KKTNewton(), fallback=())``; see
   forward mode through the same rule (what one Levenberg-Marquardt step of
   ``gojax.fitting.fit_mechanism`` costs).
 
-Each timing is the best of ``--repeats`` calls after compilation, interleaved so that load
-from other processes affects all alike. The acceptance check is value_and_grad / forward <= 3
+Each timing is :func:`_harness.time_call` (one warm-up call, then the fastest of
+``--repeats`` timed calls, each watched by the harness's CPU meter). The acceptance check is value_and_grad / forward <= 3
 with ``--solver kkt`` (the implicit rule reuses the KKT-Newton solve's per-frame linear
 algebra); the default solver's rigid-segment SQP forward solve is so much cheaper (about 1 ms
 for 50 SPS frames, against 40 ms for KKT-Newton) that its ratio is near 10, although its
@@ -32,28 +32,25 @@ to the finite difference, with the largest gradient component as the floor
 (``|g - fd| / max(|fd|, 1e-3 max|fd|)``) so that exactly-zero components (contact gauges) do not
 divide by zero.
 
-Writes ``benchmarks/results/gradient.json`` and ``gradient.md`` (or ``--out DIR``).
+Writes ``benchmarks/results/gradient.json`` and ``gradient.md`` (or ``--out DIR``), with the
+machine's description, through :class:`_harness.Run`.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import platform
 import time
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+import _harness as h
 import gojax as gj
 from gojax.fitting import marker_loss, parametrisation
 from gojax.fitting._losses import MarkerProblem, residuals
 from gojax.solver import as_marker_array
 
-HERE = Path(__file__).resolve().parent
+QUICK = {"frames": 50, "repeats": 2, "fd": "none"}
 
 
 def build(frames, model_name, noise, sta, seed, params):
@@ -65,26 +62,14 @@ def build(frames, model_name, noise, sta, seed, params):
     return model, markers, par
 
 
-def timed(fn, *a, repeats=5):
-    out = fn(*a)
-    jax.block_until_ready(out)
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*a))
-        best = min(best, time.perf_counter() - t0)
-    return out, best
-
-
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = h.parser(__doc__.split("\n")[0], repeats=5)
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--model", default="PPS")
     ap.add_argument("--noise-mm", type=float, default=1.0)
     ap.add_argument("--sta-mm", type=float, default=5.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--params", default="knee,ankle", help="comma-separated (see gojax.fitting.resolve_params)")
-    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--fd", choices=("none", "directional", "full"), default="directional")
     ap.add_argument("--fd-step", type=float, default=1e-4)
     ap.add_argument(
@@ -94,10 +79,10 @@ def main(argv=None):
         help="default: gj.Solver(); kkt: KKT-Newton alone (lax.map)",
     )
     ap.add_argument("--no-jacobian", action="store_true", help="skip the forward-mode Jacobian timing")
-    ap.add_argument("--out", default=str(HERE / "results"))
-    args = ap.parse_args(argv)
-    params = tuple(p for p in args.params.split(",") if p)
+    args = h.parse(ap, argv, QUICK)
     gj.configure(x64=True)  # the jitted losses below run outside gojax's float64 guard
+    run = h.Run("gradient", args)
+    params = tuple(p for p in args.params.split(",") if p)
     solver = gj.Solver() if args.solver == "default" else gj.Solver(method=gj.KKTNewton(), fallback=())
 
     t0 = time.perf_counter()
@@ -114,28 +99,19 @@ def main(argv=None):
     f_fwd = jax.jit(loss)
     f_vg = jax.jit(jax.value_and_grad(loss))
     p0 = jnp.zeros(par.n)
-    t0 = time.perf_counter()
-    jax.block_until_ready(f_fwd(p0))
-    c_fwd = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    jax.block_until_ready(f_vg(p0))
-    c_vg = time.perf_counter() - t0
-    # interleaved timing
-    t_fwd, t_vg = np.inf, np.inf
-    for _ in range(args.repeats):
-        _, t = timed(f_fwd, p0, repeats=1)
-        t_fwd = min(t_fwd, t)
-        _, t = timed(f_vg, p0, repeats=1)
-        t_vg = min(t_vg, t)
+    fwd = h.time_call(lambda: f_fwd(p0), repeats=args.repeats)
+    vg = h.time_call(lambda: f_vg(p0), repeats=args.repeats)
     row = {
-        "forward_s": t_fwd,
-        "value_and_grad_s": t_vg,
-        "ratio": t_vg / t_fwd,
-        "compile_forward_s": c_fwd,
-        "compile_value_and_grad_s": c_vg,
+        "forward_s": fwd.min,
+        "value_and_grad_s": vg.min,
+        "ratio": vg.min / fwd.min,
+        "compile_forward_s": fwd.compile_seconds,
+        "compile_value_and_grad_s": vg.compile_seconds,
+        "forward": fwd.as_dict(),
+        "value_and_grad": vg.as_dict(),
     }
     limit = "(acceptance <= 3)" if args.solver == "kkt" else "(acceptance with --solver kkt only)"
-    print(f"forward {t_fwd:.3f} s, value_and_grad {t_vg:.3f} s: ratio {t_vg / t_fwd:.2f} {limit}", flush=True)
+    print(f"forward {fwd.min:.3f} s, value_and_grad {vg.min:.3f} s: ratio {row['ratio']:.2f} {limit}", flush=True)
 
     if not args.no_jacobian:
         use = jnp.ones(markers.shape[0], bool)
@@ -154,27 +130,28 @@ def main(argv=None):
             return r, jax.vmap(lin, out_axes=1)(jnp.eye(p.shape[0]))
 
         f_jac = jax.jit(jac)
-        t0 = time.perf_counter()
-        (r, J) = f_jac(p0)
-        jax.block_until_ready(J)
-        c_jac = time.perf_counter() - t0
-        _, t_jac = timed(f_jac, p0, repeats=args.repeats)
-        g_vjp = np.asarray(f_vg(p0)[1])
+        jt = h.time_call(lambda: f_jac(p0), repeats=args.repeats)
+        r, J = jt.result
+        g_vjp = np.asarray(vg.result[1])
         g_jvp = np.asarray(2.0 * J.T @ r)  # d/dp sum r^2 (no regularisation)
         agree = float(np.max(np.abs(g_vjp - g_jvp)) / np.max(np.abs(g_vjp)))
         row.update(
-            jacobian_s=t_jac, jacobian_ratio=t_jac / t_fwd, compile_jacobian_s=c_jac, reverse_vs_forward_mode=agree
+            jacobian_s=jt.min,
+            jacobian_ratio=jt.min / fwd.min,
+            compile_jacobian_s=jt.compile_seconds,
+            jacobian=jt.as_dict(),
+            reverse_vs_forward_mode=agree,
         )
         print(
-            f"forward-mode Jacobian ({par.n} columns) {t_jac:.3f} s = {t_jac / t_fwd:.2f} x forward; "
+            f"forward-mode Jacobian ({par.n} columns) {jt.min:.3f} s = {jt.min / fwd.min:.2f} x forward; "
             f"its gradient vs reverse mode's: max rel diff {agree:.1e}",
             flush=True,
         )
 
     fd = None
     if args.fd != "none":
-        g = np.asarray(f_vg(p0)[1])
-        h = args.fd_step
+        g = np.asarray(vg.result[1])
+        step = args.fd_step
         rng = np.random.default_rng(0)
         rows = []
         if args.fd == "full":
@@ -190,13 +167,13 @@ def main(argv=None):
         t0 = time.perf_counter()
         for name, d in dirs:
             dj = jnp.asarray(d)
-            fdv = (float(f_fwd(p0 + h * dj)) - float(f_fwd(p0 - h * dj))) / (2 * h)
+            fdv = (float(f_fwd(p0 + step * dj)) - float(f_fwd(p0 - step * dj))) / (2 * step)
             rows.append((name, float(g @ d), fdv))
         gmax = max(abs(r[2]) for r in rows)
         errs = [abs(a - b) / max(abs(b), 1e-3 * gmax) for _, a, b in rows]
         fd = {
             "mode": args.fd,
-            "step": h,
+            "step": step,
             "max_rel_error": float(max(errs)),
             "median_rel_error": float(np.median(errs)),
             "seconds": time.perf_counter() - t0,
@@ -204,40 +181,56 @@ def main(argv=None):
         }
         worst = int(np.argmax(errs))
         print(
-            f"central FD ({args.fd}, step {h}): max rel error {max(errs):.2e} ({rows[worst][0]}), median "
+            f"central FD ({args.fd}, step {step}): max rel error {max(errs):.2e} ({rows[worst][0]}), median "
             f"{np.median(errs):.2e}, over {len(rows)} derivatives",
             flush=True,
         )
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    checks = []
+    if args.solver == "kkt" and row["ratio"] > 3.0:
+        checks.append(f"value_and_grad / forward = {row['ratio']:.2f} > 3 with --solver kkt")
+    if fd is not None and fd["max_rel_error"] > 1e-5:
+        checks.append(f"finite-difference max relative error {fd['max_rel_error']:.1e} > 1e-5")
+
+    def markdown(res):
+        t, f = res["timing"], res["fd"]
+        lines = [f"# Gradient through the solver ({res['date']})", "", h.machine_line(res["machine"]), ""]
+        lines += h.table(
+            [
+                "trial",
+                "solver",
+                "parameters",
+                "forward s",
+                "value_and_grad s",
+                "ratio",
+                "forward-mode Jacobian s",
+                "FD max rel error",
+            ],
+            [
+                [
+                    f"{args.model} {args.frames} frames, noise {args.noise_mm} mm, STA {args.sta_mm} mm",
+                    args.solver,
+                    par.n,
+                    h.fmt(t["forward_s"], ".4f"),
+                    h.fmt(t["value_and_grad_s"], ".4f"),
+                    h.fmt(t["ratio"], ".2f"),
+                    h.fmt(t.get("jacobian_s"), ".4f"),
+                    "-" if f is None else f"{f['max_rel_error']:.1e} ({f['mode']})",
+                ]
+            ],
+            "lllrrrrr",
+        )
+        return "\n".join(lines + h.checks_lines(res["checks"], "All checks passed.")) + "\n"
+
     result = {
-        "config": vars(args),
         "n_parameters": par.n,
         "constants": [c.key for c in par.consts],
         "timing": row,
         "fd": fd,
-        "machine": {
-            "platform": platform.platform(),
-            "cpus": os.cpu_count(),
-            "jax": jax.__version__,
-            "device": str(jax.devices()[0]),
-            "load_average": os.getloadavg(),
-        },
+        "checks": checks,
     }
-    (out / "gradient.json").write_text(json.dumps(result, indent=2))
-    md = [
-        "| trial | parameters | forward s | value_and_grad s | ratio | forward-mode Jacobian s | FD max rel error |",
-        "|---|---|---|---|---|---|---|",
-        f"| {args.model} {args.frames} frames, noise {args.noise_mm} mm, STA {args.sta_mm} mm | {par.n} | {t_fwd:.3f} | "
-        f"{t_vg:.3f} | {t_vg / t_fwd:.2f} | {row.get('jacobian_s', float('nan')):.3f} | "
-        f"{'-' if fd is None else format(fd['max_rel_error'], '.1e') + ' (' + fd['mode'] + ')'} |",
-    ]
-    (out / "gradient.md").write_text("\n".join(md) + "\n")
-    print("\n".join(md))
-    ok = (args.solver != "kkt" or row["ratio"] <= 3.0) and (fd is None or fd["max_rel_error"] <= 1e-5)
-    print("checks:", "passed" if ok else "FAILED")
-    return 0 if ok else 1
+    run.finish(result, markdown)
+    return 1 if checks else 0
 
 
 if __name__ == "__main__":

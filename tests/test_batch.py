@@ -30,16 +30,25 @@ def test_a_list_of_trials_equals_one_call_per_trial():
         gj.solve(model, [a], q_init=np.zeros((70, 4, 12)))
 
 
-def test_frame_bucket_pads_little_and_shares_lengths():
-    from gojax.solver import frame_bucket
-
-    lengths = range(1, 5001)
-    padded = [frame_bucket(n) for n in lengths]
-    assert all(p >= n for p, n in zip(padded, lengths))
-    assert max((p - n) / n for p, n in zip(padded, lengths) if n >= 8) <= 1 / 8
-    assert len(set(padded)) <= 8 * 13 + 8  # a few lengths per doubling, not one per trial
-    assert frame_bucket(73) == 80 and frame_bucket(1000) == 1024 and frame_bucket(1022, 2) == 1024
-    assert all(frame_bucket(n, 3) % 3 == 0 for n in (1, 7, 100, 999))
+def test_trials_of_any_length_share_one_compiled_program():
+    """gj.solve cuts a trial into chunks of Padding.chunk_frames frames (the last one padded):
+    once one trial of a model has been solved, trials of other lengths, and models of the
+    same structure with other constants, compile nothing; the chunked solution equals the
+    whole-trial one."""
+    model, long, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=300, noise_mm=1.0, sta_mm=5.0, seed=5)
+    _, short, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=37, noise_mm=1.0, sta_mm=5.0, seed=6)
+    first = gj.solve(model, short)
+    heavy = model.with_weights(np.asarray(model.marker_weights) * np.linspace(0.5, 2.0, model.n_markers))
+    for m, tr in ((model, long), (heavy, short)):
+        sol = gj.solve(m, tr)
+        assert sol.timing.compile_seconds == 0.0, (tr.n_frames, sol.timing)
+        assert bool(np.all(sol.converged)), sol.report()
+    assert first.n_frames == 37
+    whole = gj.solve(model, long, gj.Solver(padding=gj.Padding(frames=False)))
+    chunked = gj.solve(model, long)
+    np.testing.assert_allclose(np.asarray(chunked.q), np.asarray(whole.q), atol=1e-12)
+    with pytest.raises(gj.InputError, match="chunk_frames"):
+        gj.Padding(chunk_frames=0)
 
 
 def test_sharded_path_equals_the_single_device_path():

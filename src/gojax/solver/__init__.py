@@ -16,7 +16,7 @@ from ._joint_jacobians import group_jacobians, joint_groups, joint_jacobian
 from ._markers import MissingMarkersWarning, as_marker_array
 from ._moments import MarkerMoments, marker_moments
 from ._newton import al_frame, batched, kkt_frame, kkt_residual
-from ._padding import frame_bucket, pad_markers, padded_model
+from ._padding import pad_markers, padded_model
 from ._results import NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import BATCHINGS, AugmentedLagrangian, KKTNewton, Padding, RigidSQP, Solver
 from ._solve import frame_sharding, solve
@@ -29,7 +29,7 @@ __all__ = [
     "MissingMarkersWarning",
     # the pieces below it
     "as_marker_array", "solve_arrays", "take_where", "implicit_solution", "kkt_residual", "kkt_frame", "al_frame",
-    "batched", "frame_bucket", "padded_model", "pad_markers", "frame_sharding", "MarkerMoments", "marker_moments",
+    "batched", "padded_model", "pad_markers", "frame_sharding", "MarkerMoments", "marker_moments",
     "MIN_MARKERS", "initial_guess", "initial_pose", "kabsch_rotation", "solve_sqp", "project_to_rigid",
     "full_multipliers", "joint_jacobian", "joint_groups", "group_jacobians", "marker_gradient_hessian",
     # the compilation cache and the memory-map guard

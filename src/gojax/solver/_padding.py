@@ -1,8 +1,9 @@
-"""The one padding rule: trials of any length and marker set share a few compiled programs.
+"""The one padding rule: trials of any length and marker set share one compiled program.
 
-The frame axis is padded to :func:`frame_bucket` lengths (at most 1/8 waste) and every
-segment's markers to a fixed number of slots (:func:`padded_model`). Padding frames and
-slots are missing markers (NaN, weight 0): they change no result and are cut off again.
+:func:`gojax.solve` solves a trial in chunks of a fixed number of frames
+(:attr:`gojax.Padding.chunk_frames`), the last one padded, and lays every segment's markers
+out in a fixed number of slots (:func:`padded_model`). Padding frames and slots are missing
+markers (NaN, weight 0): they change no result and are cut off again.
 """
 
 from __future__ import annotations
@@ -14,17 +15,7 @@ import numpy as np
 
 from ..model._model import Model
 
-__all__ = ["frame_bucket", "padded_model", "pad_markers"]
-
-
-def frame_bucket(n_frames: int, multiple: int = 1) -> int:
-    """The padded length of a frame axis of ``n_frames``: the smallest ``k 2^e >= n_frames``
-    with ``k`` in 8..15 (at most 1/8 padding; 8 lengths per doubling), rounded up to a
-    multiple of ``multiple`` (the device count)."""
-    n = max(int(n_frames), 1)
-    step = 1 << max(0, n.bit_length() - 4)  # 2^e with n / 2^e in [8, 16)
-    padded = -(-n // step) * step
-    return -(-padded // multiple) * multiple
+__all__ = ["padded_model", "pad_markers"]
 
 
 def padded_model(model: Model, slots: int = 8) -> tuple[Model, np.ndarray]:

@@ -95,19 +95,29 @@ class AugmentedLagrangian(eqx.Module):
 
 
 class Padding(eqx.Module):
-    """How :func:`gojax.solve` pads a trial so that trials share compiled programs.
+    """How :func:`gojax.solve` lays a trial out so that trials share compiled programs.
 
     Attributes:
-        frames: pad the frame axis to :func:`gojax.solver.frame_bucket` lengths (at most 1/8
-            more frames, 8 lengths per doubling); the padding frames are missing markers,
-            reported nowhere (they are cut off again).
+        frames: solve the trial ``chunk_frames`` frames per call of one compiled program, the
+            last chunk padded with frames of missing markers (reported nowhere: they are cut
+            off again), so that every trial length shares the program of its joint model
+            (and the persistent compilation cache serves every trial). False: the whole
+            trial in one call, unpadded (a program per trial length).
+        chunk_frames: frames per call (times the number of devices). Frames are solved
+            in lock-step within a call, so a chunk also bounds how long a converged frame
+            waits for a slow one; at most ``chunk_frames - 1`` padding frames per trial.
         marker_slots: pad every segment's markers to this many slots (a multiple of 4 at
             least as large as the largest segment's count; 0: no marker padding), so that
             models of different marker sets share one program per joint model.
     """
 
     frames: bool = eqx.field(static=True, default=True)
+    chunk_frames: int = eqx.field(static=True, default=256)
     marker_slots: int = eqx.field(static=True, default=8)
+
+    def __check_init__(self):
+        if int(self.chunk_frames) < 1:
+            raise InputError(f"Padding.chunk_frames must be a positive number of frames, got {self.chunk_frames!r}")
 
 
 class Solver(eqx.Module):

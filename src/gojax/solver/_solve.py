@@ -7,8 +7,9 @@
 2. for a model with a parallel mechanism, a few first steps with spherical knee and ankle
    that start the final solve (:attr:`Solver.staged`, in the same compiled program), so
    that no frame lands on a wrong assembly branch;
-3. the trial padded (:mod:`gojax.solver._padding`) so that trials of any length and marker
-   set share one compiled program per joint model;
+3. the trial cut into chunks of a fixed number of frames (:class:`Padding`, the last chunk
+   padded) and its markers laid out in fixed slots per segment, so that trials of any
+   length and marker set share one compiled program per joint model;
 4. the fast method on every frame and, outside ``jax.jit``, the fallback methods compiled
    and run only on the frames that need them (inside ``jax.jit``, under ``lax.cond``);
 5. a :class:`Solution` with per-frame result codes and its :class:`Timing`.
@@ -38,11 +39,14 @@ from .._errors import InputError
 from ..model._model import Model
 from ._core import is_staged, solve_arrays
 from ._markers import as_marker_array
-from ._padding import frame_bucket, pad_markers, padded_model
+from ._padding import pad_markers, padded_model
 from ._results import SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import Solver
 
-__all__ = ["solve", "frame_sharding"]
+__all__ = ["solve", "frame_sharding", "FALLBACK_CHUNK"]
+
+#: Frames per call of a fallback method (the frames that need one, padded to a multiple of it).
+FALLBACK_CHUNK = 16
 
 _COMPILE_EVENTS = (
     "/jax/core/compile/jaxpr_trace_duration",
@@ -77,26 +81,51 @@ def _traced(*trees) -> bool:
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(trees))
 
 
-def _concrete(model: Model, solver: Solver, markers: np.ndarray, q_init, sharding) -> tuple[Solution, int]:
-    """The solve of concrete (padded) arrays, the fallback methods where needed. Returns the
-    solution and the number of frames the fallback re-solved."""
-    m = jax.device_put(jnp.asarray(markers), sharding) if sharding is not None else jnp.asarray(markers)
-    return _with_fallback(model, solver, dataclasses.replace(solver, fallback=()), m, q_init)
+def _concrete(model: Model, solver: Solver, markers: np.ndarray, q_init, sharding, chunk: int) -> tuple[Solution, int]:
+    """The solve of concrete (padded) arrays, ``chunk`` frames per call of one compiled
+    program (``markers`` has a multiple of ``chunk`` frames), then the fallback methods on
+    the frames that need them. Returns the solution and the number of frames the fallback
+    re-solved."""
+    main = dataclasses.replace(solver, fallback=())
+    parts = []
+    for a in range(0, markers.shape[0], chunk):  # dispatched asynchronously, one after the other
+        m = jnp.asarray(markers[a : a + chunk])
+        m = jax.device_put(m, sharding) if sharding is not None else m
+        parts.append(solve_arrays(model, main, m, None if q_init is None else q_init[a : a + chunk]))
+    return _fallback(model, solver, _join(parts, sharding is None), markers, q_init)
 
 
-def _with_fallback(model, solver: Solver, main: Solver, m, q_init) -> tuple[Solution, int]:
-    sol = solve_arrays(model, main, m, q_init)
+def _join(parts: list[Solution], host: bool) -> Solution:
+    """The chunks' solutions along the frame axis: on the host (numpy, so that no small
+    program is compiled for each trial length) or, for sharded arrays, on the devices."""
+    if host:
+        return jax.tree_util.tree_map(lambda *x: np.concatenate([np.asarray(a) for a in x]), *parts)
+    return parts[0] if len(parts) == 1 else jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *parts)
+
+
+def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init) -> tuple[Solution, int]:
+    """Re-solve the frames that ``sol`` did not converge on (and that have markers) with
+    ``solver.fallback``, :data:`FALLBACK_CHUNK` frames per call of one compiled program."""
     res = np.asarray(sol.result)
     need = np.flatnonzero((res != SUCCESS) & (res != TOO_FEW_MARKERS))
     if need.size == 0 or not solver.fallback:
         return sol, 0
-    # the frames that need it, padded to a bucket length (at least 8) by repeating one
-    pad = np.concatenate([need, np.full(max(8, frame_bucket(need.size)) - need.size, need[0])])
+    # the frames that need it, padded to a multiple of the chunk by repeating one
+    pad = np.concatenate([need, np.full(-need.size % FALLBACK_CHUNK, need[0])])
     rest = dataclasses.replace(solver, method=solver.fallback[0], fallback=solver.fallback[1:])
-    slow = solve_arrays(model, rest, m[pad], None if q_init is None else q_init[pad])
-    k, idx = need.size, jnp.asarray(need)
+    parts = []
+    for a in range(0, pad.size, FALLBACK_CHUNK):
+        rows = pad[a : a + FALLBACK_CHUNK]
+        parts.append(solve_arrays(model, rest, jnp.asarray(markers[rows]), None if q_init is None else q_init[rows]))
+    host = isinstance(sol.q, np.ndarray)
+    slow = _join(parts, host)
+    k, idx = need.size, need if host else jnp.asarray(need)
 
     def put(a, b):
+        if host:
+            a = a.copy()
+            a[idx] = b[:k]
+            return a
         return a.at[idx].set(b[:k])
 
     merged = Solution(
@@ -107,16 +136,17 @@ def _with_fallback(model, solver: Solver, main: Solver, m, q_init) -> tuple[Solu
         constraint_residual=put(sol.constraint_residual, slow.constraint_residual),
         marker_residual=put(sol.marker_residual, slow.marker_residual),
         multipliers=put(sol.multipliers, slow.multipliers),
-        used_fallback=sol.used_fallback.at[idx].set(True),
+        used_fallback=put(sol.used_fallback, np.ones(k, bool) if host else jnp.ones(k, bool)),
     )
     return merged, int(k)
 
 
 def _cut(sol: Solution, a: int, b: int, order: np.ndarray | None) -> Solution:
+    """Frames ``a:b`` of ``sol``, markers back in the model's order; JAX arrays."""
     sol = jax.tree_util.tree_map(lambda x: x[a:b], sol)
     if order is not None:
         sol = dataclasses.replace(sol, marker_residual=sol.marker_residual[:, order])
-    return sol
+    return jax.tree_util.tree_map(jnp.asarray, sol)
 
 
 @float64
@@ -166,17 +196,21 @@ def solve(
     if _traced(model, markers, q_init):
         # inside jit/grad/vmap: one program, fallbacks under lax.cond, no padding
         return solve_arrays(model, solver, jnp.asarray(markers), q_init)
-    return _solve_many([model], [markers], solver, devices, q_inits=[q_init])[0]
+    return _solve_marker_arrays([model], [np.asarray(markers, float)], solver, devices, [q_init])[0]
 
 
-def _solve_many(models, trials: list, solver: Solver, devices, q_inits=None) -> list[Solution]:
+def _solve_many(models, trials: list, solver: Solver, devices) -> list[Solution]:
     if not trials:
         return []
     model_list = [models] * len(trials) if isinstance(models, Model) else list(models)
     if len(model_list) != len(trials):
         raise InputError(f"{len(model_list)} models for {len(trials)} trials")
     markers = [np.asarray(as_marker_array(t, m), float) for t, m in zip(trials, model_list)]
-    q_inits = q_inits or [None] * len(trials)
+    return _solve_marker_arrays(model_list, markers, solver, devices, [None] * len(trials))
+
+
+def _solve_marker_arrays(model_list, markers: list, solver: Solver, devices, q_inits: list) -> list[Solution]:
+    """Solve checked marker arrays (the models' order, metres), trials of one model together."""
     groups: list[tuple[Model, list[int]]] = []
     for k, m in enumerate(model_list):  # trials of one model share a call; a trial with a q_init has its own
         for rep, members in groups:
@@ -187,7 +221,7 @@ def _solve_many(models, trials: list, solver: Solver, devices, q_inits=None) -> 
             groups.append((m, [k]))
     sharding = frame_sharding(devices) if (devices is not None or len(jax.devices()) > 1) else None
     n_dev = 1 if sharding is None else sharding.mesh.size
-    out: list[Solution | None] = [None] * len(trials)
+    out: list[Solution | None] = [None] * len(markers)
     _listen_for_compilation()
     for model, members in groups:
         t0 = time.perf_counter()
@@ -199,12 +233,16 @@ def _solve_many(models, trials: list, solver: Solver, devices, q_inits=None) -> 
             order = np.argsort(np.where(index >= 0, index, np.iinfo(int).max))[: model.n_markers]
         counts = [markers[k].shape[0] for k in members]
         total = sum(counts)
-        n = frame_bucket(total, n_dev) if solver.padding.frames else -(-total // n_dev) * n_dev
+        if solver.padding.frames:  # fixed-size chunks, the last one padded: one program for any length
+            chunk = solver.padding.chunk_frames * n_dev
+            n = -(-total // chunk) * chunk
+        else:  # the whole trial in one call, unpadded (but for the device count)
+            n = chunk = -(-total // n_dev) * n_dev
         m_all = pad_markers(np.concatenate([markers[k] for k in members]), index, n)
         q0 = q_inits[members[0]]
         if q0 is not None:
             q0 = jnp.concatenate([q0, jnp.full((n - total,) + q0.shape[1:], jnp.nan)])
-        sol, n_fallback = _concrete(solve_model, solver, m_all, q0, sharding)
+        sol, n_fallback = _concrete(solve_model, solver, m_all, q0, sharding, chunk)
         jax.block_until_ready(sol.q)
         timing = Timing(
             seconds=time.perf_counter() - t0,
