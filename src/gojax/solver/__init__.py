@@ -3,8 +3,9 @@
 :func:`solve` is the one entry point; a :class:`Solver` says how (a method object with its
 strategy fields, the fallback methods, the staged start of parallel mechanisms, padding);
 a :class:`Solution` holds per-frame results and result codes (:data:`RESULT_NAMES`).
-Below it: marker moments, the marker-based initial guess, the rigid-segment SQP and its
-joint Jacobians, the optimistix KKT-Newton and augmented-Lagrangian methods, the one
+Below it: marker moments, the marker-based initial guess, the rigid-segment SQP (its loop
+carried by :func:`optimistix.root_find`) and its joint Jacobians, the optimistix
+KKT-Newton and augmented-Lagrangian methods, the one
 implicit-differentiation rule, the one padding rule, and JAX's persistent compilation cache.
 """
 

@@ -78,8 +78,7 @@ def _gradient_to_motion(G, qs, cs):
     return jnp.concatenate([omega, gP + gD], axis=-1)
 
 
-@dataclasses.dataclass(frozen=True)
-class _JointGroup:
+class _JointGroup(eqx.Module):
     """One group of joint-constraint primitives (:func:`_primitive_groups`), ready for the
     solver loop: its residual function of the touched segments' coordinates and, for
     primitives of degree 1 or 2, the constants ``phi0 = Phi(0)``, ``J0 = dPhi/dx (0)`` ``[k, 12 t]`` and
@@ -87,10 +86,10 @@ class _JointGroup:
     Jacobian at ``x`` is ``J0 + H0 x`` exactly (``x``: the touched segments' natural coordinates, flattened)."""
 
     stacked: object  # the primitives' array fields, stacked
-    static: object  # their static fields (segment indices)
-    segments: tuple[int, ...]
-    rows: np.ndarray
-    n_segments: int
+    static: object = eqx.field(static=True)  # their static fields (segment indices)
+    segments: tuple[int, ...] = eqx.field(static=True)
+    rows: tuple[int, ...] = eqx.field(static=True)  # the group's equations in the model's order
+    n_segments: int = eqx.field(static=True)
     phi0: Array | None = None
     J0: Array | None = None
     H0: Array | None = None
@@ -109,7 +108,7 @@ def joint_groups(model: Model) -> list[_JointGroup]:
     out = []
     S = model.n_segments
     for stacked, static, segs, rows, degree in groups:
-        g = _JointGroup(stacked, static, segs, rows.reshape(-1), S)
+        g = _JointGroup(stacked, static, segs, tuple(int(r) for r in rows.reshape(-1)), S)
         if degree in (1, 2):
             x0, q0 = jnp.zeros(12 * len(segs)), jnp.zeros((S, 12))
             g = dataclasses.replace(

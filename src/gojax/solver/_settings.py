@@ -29,7 +29,8 @@ class RigidSQP(eqx.Module):
 
     Each segment moves rigidly (a rotation about its marker centroid and a translation),
     so only the joint constraints enter the linear algebra; all frames step in lock-step
-    with a block-structured, frame-vectorised Cholesky solve. The fastest method.
+    with a block-structured, frame-vectorised Cholesky solve, the loop run by
+    :func:`optimistix.root_find`. The fastest method.
 
     Attributes:
         step_tol: a frame stops when its last step moved no segment by more than this

@@ -34,20 +34,27 @@ data) instead of quadratically; six or seven steps reach ``|Phi| ~ 1e-15`` and s
 below 1e-8. It converges to the same point as Newton on the KKT conditions
 (``tests/test_sqp.py`` checks this to 1e-9 on every joint model).
 
-Why this is written here rather than with optimistix: optimistix solves one problem per
-call with its own ``while_loop``; vmapped over frames, every frame waits in lock-step
-anyway, and a generic dense linear solve of the 85 x 85 KKT matrix per frame is what
-made that path take 0.6 s per 1000 frames. Optimistix has no equality-constrained
-least-squares solver whose linear algebra could be told this block structure. The
-optimistix KKT-Newton and augmented-Lagrangian solvers stay as the fallback for the
-frames this path does not converge on (redundant constraints, bad starts).
+The loop is optimistix's: :class:`_LockStepSQP` is an :class:`optimistix.AbstractRootFinder`
+whose state is every frame's progress and whose step is the one above, so
+:func:`optimistix.root_find` carries the iteration (measured on 1000 PPS and SSS frames:
+the same q to the last bit and the same time, 31.8 against 31.4 ms and 17.4 against
+16.9 ms, as the ``lax.while_loop`` it replaced). What optimistix does not have is the
+linear algebra: it has no equality-constrained least-squares solver that could be told
+this block structure, and a generic dense solve of the 85 x 85 KKT matrix per frame made
+the per-frame optimistix path take 0.6 s per 1000 frames. The optimistix KKT-Newton and
+augmented-Lagrangian solvers stay as the fallback for the frames this path does not
+converge on (redundant constraints, bad starts).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 from jaxtyping import Array, Float
 
 from ..geometry import _frames as frames
@@ -267,6 +274,49 @@ def full_multipliers(model: Model, q, lam_joint, markers, weights) -> Float[Arra
     return jnp.concatenate([lam_r.reshape(q.shape[0], 6 * S), lam_joint], axis=-1)
 
 
+class _LockStepSQP(optx.AbstractRootFinder):
+    """The rigid-segment Gauss-Newton SQP as an optimistix solver: :func:`optimistix.root_find`
+    runs the loop (its while loop, step count and termination), each ``step`` moves every
+    frame not yet done by :func:`_step`. The state is per frame: joint multipliers, done
+    (last step <= ``step_tol``, or non-finite), non-finite, steps taken. The loop ends
+    when every frame is done or after ``max_steps``. ``fn`` is unused (the problem is in
+    ``args = (model, moments, joint groups)``); derivatives of the solution come from
+    :func:`gojax.solver.implicit_solution`, not from optimistix."""
+
+    n_joint: int = eqx.field(static=True)
+    max_step: float = eqx.field(static=True)
+    step_tol: float = eqx.field(static=True)
+    rtol: float = eqx.field(static=True, default=0.0)
+    atol: float = eqx.field(static=True, default=0.0)
+    norm: Callable = eqx.field(static=True, default=optx.max_norm)
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        F = y.shape[0]
+        return (jnp.zeros((F, self.n_joint), y.dtype), jnp.zeros(F, bool), jnp.zeros(F, bool), jnp.zeros(F, jnp.int32))
+
+    def step(self, fn, y, args, options, state, tags):
+        model, mom, groups = args
+        lam, done, nonfinite, steps = state
+        q_new, xi, _, lam_new = _step(model, y, mom, self.max_step, groups)
+        finite = jnp.all(jnp.isfinite(q_new), axis=(-1, -2)) & jnp.all(jnp.isfinite(lam_new), axis=-1)
+        # a frame is done once its step is negligible, or once it fails. The step closes
+        # the linearised joints exactly, so the residual left is of the order of the step
+        # squared (1e-14 for a 1e-7 step); it is checked after the loop.
+        small = jnp.max(jnp.abs(xi), axis=(-1, -2)) <= self.step_tol
+        active = ~done
+        update = active & finite
+        q = jnp.where(update[:, None, None], q_new, y)
+        lam = jnp.where(update[:, None], lam_new, lam)
+        state = (lam, done | small | ~finite, nonfinite | (active & ~finite), steps + active.astype(steps.dtype))
+        return q, state, None
+
+    def terminate(self, fn, y, args, options, state, tags):
+        return jnp.all(state[1]), optx.RESULTS.successful
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return y, aux, {}
+
+
 def solve_sqp(
     model: Model,
     q0: Float[Array, "F S 12"],
@@ -327,29 +377,17 @@ def solve_sqp(
     n_joint = sum(j.n_equations for j in model.joints)
     groups = joint_groups(model)  # constant Jacobian parts, once outside the loop
 
-    def cond(state):
-        q, lam, done, nonfinite, steps, k = state
-        return (k < max_steps) & ~jnp.all(done)
-
-    def body(state):
-        q, lam, done, nonfinite, steps, k = state
-        q_new, xi, phi, lam_new = _step(model, q, mom, max_step, groups)
-        finite = jnp.all(jnp.isfinite(q_new), axis=(-1, -2)) & jnp.all(jnp.isfinite(lam_new), axis=-1)
-        # a frame is done once its step is negligible, or once it fails. The step closes
-        # the linearised joints exactly, so the residual left is of the order of the step
-        # squared (1e-14 for a 1e-7 step); it is checked after the loop.
-        small = jnp.max(jnp.abs(xi), axis=(-1, -2)) <= step_tol
-        active = ~done
-        update = active & finite
-        q = jnp.where(update[:, None, None], q_new, q)
-        lam = jnp.where(update[:, None], lam_new, lam)
-        nonfinite = nonfinite | (active & ~finite)
-        steps = steps + active.astype(steps.dtype)
-        done = done | small | ~finite
-        return q, lam, done, nonfinite, steps, k + 1
-
-    init = (q, jnp.zeros((F, n_joint), q.dtype), jnp.zeros(F, bool), jnp.zeros(F, bool), jnp.zeros(F, jnp.int32), 0)
-    q, lam, done, nonfinite, steps, _ = jax.lax.while_loop(cond, body, init)
+    sol = optx.root_find(
+        lambda y, args: y,  # the loop's state is q; the step below is the method (see _LockStepSQP)
+        _LockStepSQP(n_joint=n_joint, max_step=max_step, step_tol=step_tol),
+        q,
+        args=(model, mom, groups),
+        max_steps=max_steps,
+        throw=False,
+        adjoint=optx.ImplicitAdjoint(),
+    )
+    q = sol.value
+    lam, done, nonfinite, steps = sol.state
     phi_all = jax.vmap(lambda qq: _frame_constraints(model, qq))(q)
     ok = done & ~nonfinite & (jnp.max(jnp.abs(phi_all), axis=-1) <= constraint_tol)
     code = jnp.where(ok, SUCCESS, jnp.where(nonfinite, NONFINITE, NOT_CONVERGED))
