@@ -154,8 +154,9 @@ def test_batch_with_gaps_reports_partial_frames(files, tmp_path, capsys):
         ],
         capsys,
     )
-    assert rc == 0, err
+    assert rc == 3, err  # frames 50-89 of walk_gaps cannot be solved: results for the rest, exit status 3
     assert "4/4" in err  # progress
+    assert "2 of 4 trial-model run(s) solved every frame" in err
     for trial in ("walk", "walk_gaps"):
         for m in ("SSS", "SHS"):
             assert (out / trial / m / "summary.json").exists()
@@ -173,7 +174,7 @@ def test_batch_with_gaps_reports_partial_frames(files, tmp_path, capsys):
 
 def _bad(argv, capsys, *expected):
     rc, stdout, err = _run(argv, capsys)
-    assert rc == 2, (stdout, err)
+    assert rc in (2, 4), (stdout, err)  # 2: stopped before solving; 4: every trial failed, nothing solved
     assert "Traceback" not in err
     for e in expected:
         assert e in err, (e, err)
@@ -226,7 +227,7 @@ def test_bad_input_messages(files, tmp_path, capsys):
     _bad(["solve", st, walk, "--markerset", tmp_path / "none.toml", "--out", tmp_path / "o"], capsys, "none.toml")
     # a batch keeps going past a bad trial, and says which failed
     rc, stdout, err = _run(["solve", st, walk, txt, *common], capsys)
-    assert rc == 2 and "trial.txt" in err and (tmp_path / "o" / "walk" / "summary.json").exists()
+    assert rc == 3 and "trial.txt" in err and (tmp_path / "o" / "walk" / "summary.json").exists()
 
 
 def test_no_traceback_from_a_fresh_process(tmp_path):

@@ -204,6 +204,7 @@ def test_forward_mode_layer_matches_solver_vjp_on_noisy_trial(pps_noisy):
     np.testing.assert_allclose(np.asarray(grad_fwd(p0)), g, rtol=1e-9, atol=1e-9 * np.max(np.abs(g)))
 
 
+@pytest.mark.slow  # a timing: its figure belongs to benchmarks/bench_gradient.py --solver kkt (same check, <= 3)
 def test_gradient_costs_at_most_three_forward_solves(pps_noisy):
     """With the KKT-Newton solve (the per-frame linear algebra that the implicit rule reuses),
     value_and_grad costs at most 3 forward solves. (The default solver's rigid-segment SQP

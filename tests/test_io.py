@@ -146,7 +146,7 @@ def test_trc_by_hand_gap_units_time(tmp_path):
         (1.50, [100, 200, 300, 400, 500, 600, 700, 800, 900]),
         (1.51, [101, 201, 301, "", "", "", 701, 801, 901]),  # B missing: blank cells
         (1.52, [102, 202, 302, 0, 0, 0, 702, 802, 902]),  # B at exact zero: missing
-        (1.53, [103, 203, 303, 403, 503, 603]),  # short row: C missing
+        (1.53, [103, 203, 303, 403, 503, 603, "", "", ""]),  # C missing (a short row is refused: test_trust_readers)
     ]
     p = tmp_path / "tiny.trc"
     p.write_text(trc_text(["A", "B", "C"], rows))
@@ -340,10 +340,10 @@ def test_c3d_unknown_or_missing_units(tmp_path):
 def test_c3d_random_bytes_and_empty(tmp_path):
     p = tmp_path / "random.c3d"
     p.write_bytes(np.random.default_rng(1).bytes(4096))
-    with pytest.raises(TrialFileError, match=r"(?s)cannot read this C3D.*export it again"):
+    with pytest.raises(TrialFileError, match=r"(?s)(cannot read this C3D|not a C3D file).*export it again"):
         load_trial(p)
     p.write_bytes(b"")
-    with pytest.raises(TrialFileError, match="cannot read this C3D"):
+    with pytest.raises(TrialFileError, match="not a C3D file"):
         load_trial(p)
 
 
@@ -354,7 +354,9 @@ def test_c3d_truncated_is_an_error(tmp_path):
     for n in (len(data) // 2, len(data) - 1000, 1000):
         cut = tmp_path / f"cut{n}.c3d"
         cut.write_bytes(data[:n])
-        with pytest.raises(TrialFileError, match=r"truncated C3D: the header announces 400 frames|cannot read"):
+        with pytest.raises(
+            TrialFileError, match=r"truncated C3D: the (header announces 400 frames|file has 1000 bytes)|cannot read"
+        ):
             load_trial(cut)
     assert load_trial(full).n_frames == 400
     # ezc3d itself returns the frames it could read without complaint

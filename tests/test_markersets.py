@@ -123,8 +123,8 @@ CAST_LABELS = [
             "opensim-gait2354",
             {"R.Thigh.Upper", "R.Thigh.Front", "R.Thigh.Rear", "R.Knee.Lat", "R.Knee.Med"},
         ),
-        (PIG_IST_LABELS, "plug-in-gait", {"RGRT", "RTHI", "RLFC", "RMFC"}),
-        (PIG_VICON_LABELS, "plug-in-gait", {"RTHI", "RKNE", "RKNM"}),
+        (PIG_IST_LABELS, "ist", {"RGRT", "RTHI", "RLFC", "RMFC"}),
+        (PIG_VICON_LABELS, "ist", {"RTHI", "RKNE", "RKNM"}),
         (ISB_LABELS, "isb", {"R_FTC", "R_WAND1", "R_FLE", "R_FME"}),
         (CAST_LABELS, "cast", {"RTHI1", "RTHI2", "RTHI3", "RGT", "RLFE", "RMFE"}),
     ],
@@ -156,21 +156,32 @@ def test_left_side_resolution():
 def test_loose_matching_case_and_subject_prefix():
     labels = ["Subject01:" + x.lower() for x in PIG_IST_LABELS]
     r = gj.detect_markerset(labels, "right")
-    assert r.name == "plug-in-gait"
+    assert r.name == "ist"
     assert r.rename["Subject01:rasi"] == "RASI"
     assert r.landmarks["LFE"] == "RLFC"  # canonical names
     assert subject.match_labels(["RASI", "XYZ"], ["subj:RASI", "rasi"]) == {"RASI": "subj:RASI"}
 
 
 def test_missing_landmark_message_lists_missing_unknown_and_example():
-    labels = [x for x in PIG_IST_LABELS if x not in ("RMFC", "RMMA")]
+    # without the lateral knee markers too, neither construction can be built
+    labels = [x for x in PIG_IST_LABELS if x not in ("RMFC", "RLFC")]
     with pytest.raises(gj.MarkerSetError) as e:
         gj.detect_markerset(labels, "right")
     msg = str(e.value)
-    assert "RMFC" in msg and "RMMA" in msg  # missing
+    assert "RLFC" in msg and "RMFC" in msg  # missing
     assert "ROFF" in msg  # unknown
     assert "[landmarks]" in msg and "[segments]" in msg  # how to write a mapping
+    assert "gojax markers FILE --write" in msg
     assert isinstance(e.value, ValueError)
+
+
+def test_without_medial_markers_the_lateral_only_construction_is_chosen():
+    labels = [x for x in PIG_IST_LABELS if x not in ("RMFC", "RMMA")]
+    r = gj.detect_markerset(labels, "right")
+    assert r.protocol == "lateral-only" and r.name == "detected"
+    assert r.landmarks["LFE"] == "RLFC" and r.landmarks["LM"] == "RLMA"
+    assert r.landmarks["THI"] == "RTHI" and r.landmarks["TIB"] == "RSHA"
+    assert "MFE" not in r.landmarks and "MM" not in r.landmarks
 
 
 def test_no_set_fits():
@@ -275,7 +286,7 @@ def test_bad_mapping_files(tmp_path):
     "folder, file, expected",
     [
         ("opensim_gait2354_subject01", "subject01_static.trc", "opensim-gait2354"),
-        ("c3dorg_ist_static_gait", "Static_Pose.c3d", "plug-in-gait"),
+        ("c3dorg_ist_static_gait", "Static_Pose.c3d", "ist"),
         ("ezc3d_qualisys_isb", "Qualisys.c3d", "isb"),
         ("biobuddy_functional_ECH", "anat_pose_ECH.c3d", "cast"),
     ],
@@ -290,10 +301,13 @@ def test_shared_files_are_detected(folder, file, expected):
             assert len(r.segments[seg]) >= 3, (seg, r.segments[seg])
 
 
-def test_walk_without_medial_markers_cannot_calibrate():
+def test_walk_without_medial_markers_reads_as_lateral_only():
     trial = gj.load_trial(shared_data("c3dorg_ist_static_gait", "Gait_with_EMG.c3d"))
+    r = gj.detect_markerset(trial.labels, "right")
+    assert r.protocol == "lateral-only" and ms.missing_required(r) == []
+    # forcing the IST set gives its segments, and says it lacks the medial landmarks
     with pytest.raises(gj.MarkerSetError) as e:
-        gj.detect_markerset(trial.labels, "right")
+        gj.detect_markerset(trial.labels, "right", markerset="ist")
     assert "RMFC" in str(e.value) and "RMMA" in str(e.value)
-    r = gj.detect_markerset(trial.labels, "right", markerset="plug-in-gait", require_landmarks=False)
+    r = gj.detect_markerset(trial.labels, "right", markerset="ist", require_landmarks=False)
     assert set(r.segments["thigh"]) == {"RGRT", "RTHI", "RLFC"}

@@ -221,3 +221,28 @@ def test_model_markers_and_joint_residuals_move_with_the_segments(motion, mask):
     residual = c[:, n_rigid:].reshape(len(q), -1, 3)
     residual[mask] = residual[mask] @ R.T
     _close(c_moved[:, n_rigid:].reshape(residual.shape), residual, 1e-12)
+
+
+# --------------------------------------------------------------------------- 3x3 solves without LAPACK
+
+
+@PROPERTY
+@given(_quaternion_rotations(), _vectors(0.2, 2.0), _vectors(-0.3, 0.3), _vectors(-5.0, 5.0))
+def test_solve3_equals_a_factorisation(R, scales, shear, b):
+    """natural.solve3 (the adjugate, no LAPACK call) against numpy's LU solve on rotated,
+    scaled and sheared matrices, conditioned like segment bases (condition number < 100)."""
+    A = R @ (np.diag(scales) + np.triu(np.outer(shear, np.ones(3)), 1))
+    assume(np.linalg.cond(A) < 100.0)
+    x = np.asarray(natural.solve3(jnp.asarray(A), jnp.asarray(b)))
+    np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-11, atol=1e-11 * np.abs(b).max())
+    np.testing.assert_allclose(np.asarray(natural.inverse3(jnp.asarray(A))) @ A, np.eye(3), atol=1e-12)
+
+
+def test_frames_and_joint_angles_compile_without_lapack():
+    """Segment frames and joint kinematics are plain XLA operations: a LAPACK custom call in a
+    large batch can deadlock XLA's CPU thread pool (see natural.inverse3)."""
+    model, trial, truth = gj.synthetic.walking_trial(joints="SSS", n_frames=8)
+    q = jnp.asarray(truth.q)
+    hlo = jax.jit(lambda q: gj.joint_kinematics(model, q).angles).lower(q).as_text()
+    calls = [line for line in hlo.splitlines() if "custom_call" in line]
+    assert not calls, calls[:3]

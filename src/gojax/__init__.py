@@ -35,11 +35,13 @@ from ._errors import (
 )
 from .data import (
     ForcePlate,
+    SubjectMeasurements,
     Trial,
     detect_axes,
     detect_heel_strikes,
     load_force_plates,
     load_trial,
+    read_measurements,
     to_standard_frame,
     write_trial_outputs,
 )
@@ -87,15 +89,17 @@ from .solver import (
     enable_compilation_cache,
     solve,
 )
-from .study import synthetic
+from .study import compare_vendor_angles, read_vendor_angles, synthetic
 from .subject import (
     MARKERSETS,
     Calibration,
+    FitCheck,
     FunctionalAxis,
     FunctionalCentre,
     MarkerSet,
     build_model,
     calibrate_static,
+    check_fit,
     check_trial,
     detect_markerset,
     load_markerset,
@@ -183,6 +187,10 @@ __all__ = [
     "to_standard_frame",
     "detect_heel_strikes",
     "write_trial_outputs",
+    "SubjectMeasurements",
+    "read_measurements",
+    "compare_vendor_angles",
+    "read_vendor_angles",
     # subject
     "build_model",
     "calibrate_static",
@@ -190,6 +198,8 @@ __all__ = [
     "load_standard",
     "select_markers",
     "check_trial",
+    "check_fit",
+    "FitCheck",
     "MarkerSet",
     "MARKERSETS",
     "detect_markerset",

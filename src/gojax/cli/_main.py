@@ -1,4 +1,4 @@
-"""The ``gojax`` command: ``demo``, ``solve``, ``compare`` and ``fit``, one module each."""
+"""The ``gojax`` command: ``demo``, ``solve``, ``compare``, ``fit`` and ``markers``, one module each."""
 
 from __future__ import annotations
 
@@ -8,8 +8,11 @@ import sys
 
 from .._errors import Error
 from ._fit import fit
+from ._markers import markers
+from ._outcome import EXIT_STATUS_HELP
 from ._solve import solve
 from ._study import compare, demo
+from ._subject import add_subject_options
 
 __all__ = ["main", "console_main", "build_parser"]
 
@@ -51,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Calibrate a model on STATIC (use '-' when there is none: a quiet window of each trial "
         "calibrates it) and solve every TRIAL. Writes angles.csv, displacements.csv, frames.csv, q.npz, "
         "kinematics.mot, angles.png and summary.json (one sub-folder per trial and per model when several).",
+        epilog=EXIT_STATUS_HELP,
     )
     s.add_argument("static", help="static trial (C3D or TRC), or '-' for none")
     s.add_argument("trials", nargs="+", help="dynamic trials (C3D or TRC)")
@@ -62,8 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--markerset",
         default=None,
-        help="built-in marker set (opensim-gait2354, plug-in-gait, isb, cast) "
-        "or a TOML/JSON mapping file (default: detected)",
+        help="built-in marker set (opensim-gait2354, ist, isb, cast) or a TOML/JSON file (default: detected)",
     )
     s.add_argument("--units", default=None, help="override the files' length units (mm, cm, m)")
     s.add_argument("--hip-functional", default=None, help="functional hip trial: SCoRE hip centre")
@@ -76,7 +79,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--no-plot", action="store_true", help="do not draw angles.png")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_subject_options(s)
     s.set_defaults(func=solve)
+    mk = sub.add_parser(
+        "markers",
+        help="how gojax reads a trial's labels: protocol, role of every label, what each joint model lacks",
+        description="Read FILE's labels as anatomical roles, print the detected protocol, the role of every "
+        "label (and why the others are not used) and what each joint model lacks; --write FILE.toml writes "
+        "an editable marker set that `gojax solve --markerset FILE.toml` takes back.",
+    )
+    mk.add_argument("file", help="a trial (C3D or TRC)")
+    mk.add_argument("--side", default="both", choices=("right", "left", "both"))
+    mk.add_argument("--write", default=None, metavar="FILE.toml", help="write the marker set as an editable TOML file")
+    mk.add_argument("--markerset", default=None, help="check this marker set (built-in name or TOML/JSON file) instead")
+    mk.add_argument("--units", default=None, help="the file's length units, when it does not say (mm, cm, m)")
+    mk.set_defaults(func=markers)
     return p
 
 

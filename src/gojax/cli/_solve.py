@@ -6,7 +6,9 @@ import sys
 from pathlib import Path
 
 from .._errors import CommandLineError
+from ._outcome import check_writable, edge_frames, exit_status, mm, remove_previous, unsolved_frames, write_in_place
 from ._progress import Progress
+from ._subject import subject_measurements, vendor_comparison, write_vendor_figure
 
 __all__ = ["solve"]
 
@@ -45,8 +47,14 @@ def _functional(args, side: str, markerset):
 def solve(args) -> int:
     import warnings
 
+    shown = set()
+
     def show(message, category, filename, lineno, file=None, line=None):
-        print(f"gojax solve: warning: {message}", file=sys.stderr)
+        # once per text: calibrating each model repeats the static's warnings (and a filter change
+        # inside the library resets Python's own once-per-location registry)
+        if str(message) not in shown:
+            shown.add(str(message))
+            print(f"gojax solve: warning: {message}", file=sys.stderr)
 
     with warnings.catch_warnings():
         warnings.simplefilter("default")
@@ -56,15 +64,21 @@ def solve(args) -> int:
 
 def _solve_batch(args) -> int:
     from .._config import version
-    from ..data import summarise, write_trial_outputs
+    from ..data import mask_unconverged, summarise, write_trial_outputs
     from ..kinematics import joint_kinematics
     from ..model import JOINT_MODELS, parse_joint_model
+    from ..solver import IMPLAUSIBLE
     from ..solver import solve as solve_trial
-    from ..subject import SubjectError, calibrate_static, check_trial, detect_markerset, load_standard
+    from ..subject import SubjectError, calibrate_static, check_fit, check_trial, detect_markerset, load_standard
 
     models = [m.strip().upper() for m in args.model.split(",") if m.strip()]
     if args.model.strip().lower() == "all":
         models = list(JOINT_MODELS)
+    if not models:
+        raise CommandLineError(
+            f"--model {args.model!r} names no joint model; give one (e.g. --model PPS), a comma-separated "
+            "list (--model SSS,PPS) or --model all"
+        )
     for m in models:
         parse_joint_model(m)
     if args.side not in ("right", "left"):
@@ -78,10 +92,7 @@ def _solve_batch(args) -> int:
     if markerset and Path(markerset).suffix.lower() in (".toml", ".json") and not Path(markerset).exists():
         raise CommandLineError(f"no such marker set file: {markerset}")
     out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise CommandLineError(f"cannot create the output folder {out}: {e.strerror or e}") from None
+    check_writable(out)
     static = None
     if not no_static:
         static, _, axes = load_standard(args.static, units=args.units)
@@ -89,7 +100,9 @@ def _solve_batch(args) -> int:
             print(
                 f"gojax solve: warning: lab axes of {Path(args.static).name} uncertain: {axes.reason}", file=sys.stderr
             )
-        detect_markerset(static.labels, args.side, markerset)  # a static without its landmarks fails here, once
+        # a static without its landmarks fails here, once; the label -> role mapping in one line
+        found = detect_markerset(static, args.side, markerset)
+        print(f"marker set {found.name!r} ({found.protocol}): {found.one_line()}")
     functional = _functional(args, args.side, markerset)
 
     names = [p.stem for p in paths]
@@ -97,6 +110,19 @@ def _solve_batch(args) -> int:
     folder_names = [f"{k:02d}_{n}" if n in dup else n for k, n in enumerate(names)]
     bar = Progress(len(paths) * len(models), args.quiet)
     failures, rows = [], []
+    solved_frames, incomplete, failed_runs = 0, 0, 0
+
+    def destination(folder, m):
+        d = out / folder if len(paths) > 1 else out
+        return d / m if len(models) > 1 else d
+
+    def failed(what, msg, folder, ms):
+        nonlocal incomplete, failed_runs
+        incomplete += len(ms)
+        failed_runs += len(ms)
+        gone = [remove_previous(destination(folder, m)) for m in ms]
+        failures.append((what, msg + (" (a previous run's results there removed)" if any(gone) else "")))
+
     print(
         f"gojax {version()} solve: {len(paths)} trial(s) x {len(models)} model(s), {args.side} limb, "
         f"static: {'none (quiet window of each trial)' if no_static else Path(args.static).name}"
@@ -108,7 +134,7 @@ def _solve_batch(args) -> int:
             if not axes.confident:
                 print(f"gojax solve: warning: lab axes of {p.name} uncertain: {axes.reason}", file=sys.stderr)
         except (FileNotFoundError, ValueError) as e:
-            failures.append((p.name, str(e)))
+            failed(p.name, str(e), folder, models)
             for _ in models:
                 bar.step(f"{p.name}: failed")
             continue
@@ -123,32 +149,36 @@ def _solve_batch(args) -> int:
                     functional,
                     labels=trial.labels,
                     mechanism_reference=args.mechanism_reference,
+                    measurements=subject_measurements(args, p if static is None else args.static),
+                    hip_regression=getattr(args, "hip_regression", "davis"),
                 )
                 tr = cal.prepare(trial)
                 model = cal.model
                 gaps = check_trial(model, tr)
-                sol = solve_trial(model, tr)
-                timing = {
-                    "compile_seconds": sol.timing.compile_seconds,
-                    "solve_seconds": sol.timing.solve_seconds,
-                    "seconds": sol.timing.seconds,
-                    "staged": sol.timing.staged,
-                }
+                sol = mask_unconverged(solve_trial(model, tr))  # unconverged frames NaN everywhere
+                unsolved = unsolved_frames(sol)
+                fit = check_fit(cal, tr, sol)  # converged frames beyond the static: IMPLAUSIBLE (kept, flagged)
+                sol = fit.apply(sol)
                 kin = joint_kinematics(model, sol.q)
                 extra = {"axes": axes.reason, "axes_confident": bool(axes.confident), "file": str(p)}
-                summary = summarise(model, tr, sol, timing=timing, calibration=cal, gaps=gaps, extra=extra)
-                d = out
-                if len(paths) > 1:
-                    d = d / folder
-                if len(models) > 1:
-                    d = d / m
-                write_trial_outputs(d, model, tr, sol, kin, summary, plot=not args.no_plot)
+                extra["fit_check"] = fit.info()
+                summary = summarise(model, tr, sol, calibration=cal, gaps=gaps, extra=extra)
+                lead, trail = edge_frames(sol)
+                summary["frames_outside_view"] = {"leading": lead, "trailing": trail}
+                if getattr(args, "compare_vendor", False):
+                    summary["vendor_comparison"], vendor = vendor_comparison(p, args.side, kin)
+                d = destination(folder, m)
+                write_in_place(d, write_trial_outputs, model, tr, sol, kin, summary, plot=not args.no_plot)
+                if getattr(args, "compare_vendor", False) and not args.no_plot:
+                    write_vendor_figure(d, tr.time, kin, vendor, summary["vendor_comparison"], f"{p.name} {m}")
                 rows.append((p.name, m, summary, d))
+                solved_frames += summary["converged_frames"] + summary["implausible_frames"]
+                incomplete += unsolved > 0 or fit.n_implausible > 0
             except (SubjectError, KeyError, ValueError) as e:
                 msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
-                failures.append((f"{p.name} {m}", msg))
+                failed(f"{p.name} {m}", msg, folder, [m])
             except OSError as e:  # writing the results
-                failures.append((f"{p.name} {m}", f"cannot write the results: {e}"))
+                failed(f"{p.name} {m}", f"cannot write the results: {e}", folder, [m])
             bar.step(f"{p.name} {m}")
     bar.close()
     if rows:
@@ -161,15 +191,25 @@ def _solve_batch(args) -> int:
         print(
             f"{name[:24]:24} {m:5} {s['frames']:>6} {s['converged_fraction']:>9.1%} "
             f"{(f'{cr:.1e}' if cr is not None else 'n/a'):>9} "
-            f"{(s['marker_rms_mm'] or float('nan')):>7.2f} mm {s['solve_seconds']:>7.3f} {s['compile_seconds']:>9.2f}"
+            f"{mm(s['marker_rms_mm'])} {s['solve_seconds']:>7.3f} {s['compile_seconds']:>9.2f}"
         )
-        for v in s["outcomes"].values():
-            if v["frames"]:
+        edges = s.get("frames_outside_view", {})
+        if edges.get("leading") or edges.get("trailing"):
+            print(
+                f"  note: {edges['leading']} frame(s) at the start and {edges['trailing']} at the end have too few "
+                "markers (subject out of view): outside the solved interval, not counted as unsolved"
+            )
+        if s["frames_not_converged"] and s["converged_frames"]:
+            print(f"  note: marker RMS and max |Phi| are over the {s['converged_frames']} converged frames")
+        for key, v in s["outcomes"].items():
+            if v["frames"] and key != "implausible":  # kept with values: said below
                 shown = ", ".join(f"{a}-{b}" if a != b else f"{a}" for a, b in v["frames"][:8])
                 print(
                     f"  warning: {v['count']} frame(s) {v['meaning']}: {shown}{' ...' if len(v['frames']) > 8 else ''} "
                     "(kept as empty rows; see frames.csv)"
                 )
+        if s["fit_check"]["warning"]:
+            print(f"  warning: {s['fit_check']['warning']} (values kept, result {IMPLAUSIBLE} in frames.csv)")
         short = s.get("gaps", {}).get("segments_with_too_few_markers", {})
         if short:
             desc = ", ".join(f"{seg} {sum(b - a + 1 for a, b in fr)}" for seg, fr in short.items())
@@ -185,4 +225,13 @@ def _solve_batch(args) -> int:
         print(f"  -> {d}")
     for what, msg in failures:
         print(f"gojax solve: error: {what}: {msg}", file=sys.stderr)
-    return 2 if failures else 0
+    status = exit_status(solved_frames, incomplete)
+    runs = len(paths) * len(models)
+    if status:
+        print(
+            f"gojax solve: {'nothing could be solved' if solved_frames == 0 else 'incomplete'}: "
+            f"{runs - incomplete} of {runs} trial-model run(s) solved every frame with markers; "
+            f"{failed_runs} failed, {incomplete - failed_runs} with unsolved or implausible frames (exit status {status})",
+            file=sys.stderr,
+        )
+    return status

@@ -28,10 +28,12 @@ from ._events import detect_heel_strikes
 from ._files import FORCE_EXTENSIONS, TRIAL_EXTENSIONS
 from ._forces import COP_MIN_FORCE_N, ForcePlate, load_force_plates
 from ._load import load_trial
+from ._measurements import SubjectMeasurements, read_measurements, read_processing
 from ._outputs import (
     ANGLE_COLUMNS,
     DISPLACEMENT_COLUMNS,
     OUTCOME_KEYS,
+    mask_unconverged,
     plot_angles,
     summarise,
     write_csv,
@@ -50,6 +52,7 @@ __all__ = [
     "TRIAL_EXTENSIONS",
     "AxesGuess",
     "ForcePlate",
+    "SubjectMeasurements",
     "Trial",
     "TrialFileError",
     "detect_axes",
@@ -57,7 +60,10 @@ __all__ = [
     "length_scale",
     "load_force_plates",
     "load_trial",
+    "mask_unconverged",
     "plot_angles",
+    "read_measurements",
+    "read_processing",
     "summarise",
     "to_standard_frame",
     "write_csv",

@@ -11,17 +11,51 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import TrialFileError
+from ._c3d_layout import c3d_points, header_layout
 from ._markers import _missing_to_nan, _unique_labels
 from ._trial import Trial
-from ._units import _check_plausible, length_scale
+from ._units import _check_plausible, _units_fix, infer_length_units, length_scale
 
 __all__: list[str] = []
+
+
+def _check_sections(path: Path) -> None:
+    """Refuse, before ezc3d reads it, a file whose header and parameter section are not whole.
+
+    ezc3d trusts the section sizes a file announces: cut inside its parameter section, a
+    C3D made it loop without end or crash the process (seen with the IST walk cut at 6767
+    bytes and at other offsets). Checked here from the file's bytes: the header names its
+    parameter block (byte 1) and data block (words 9), the parameter section its block count
+    (its byte 3); both sections must lie within the file."""
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as f:
+            head = f.read(512)
+            if len(head) < 512 or head[1] != 0x50:  # every C3D's second byte is 80 ('P')
+                raise TrialFileError(
+                    f"{path}: not a C3D file, or its header is damaged (a C3D's first 512 bytes are its "
+                    "header, whose second byte is 80); export it again from the capture software."
+                )
+            param_at = max(head[0] - 1, 0) * 512
+            f.seek(param_at)
+            param_head = f.read(4)
+    except OSError as exc:
+        raise TrialFileError(f"{path}: cannot read this file ({exc.strerror or exc})") from None
+    lay = header_layout(path)
+    n_blocks = param_head[2] if len(param_head) == 4 else 0
+    need = max(param_at + 512 * max(n_blocks, 1), 0 if lay is None else max(lay["data_block"] - 1, 0) * 512)
+    if len(param_head) < 4 or size < need:
+        raise TrialFileError(
+            f"{path}: truncated C3D: the file has {size} bytes, but its header and parameter section "
+            f"announce {need} before the first frame (the file ends inside them). Copy or export it again."
+        )
 
 
 def _read_c3d(path: Path, *, forceplates: bool = False):
     """``ezc3d.c3d`` of the file; TrialFileError (with ezc3d's reason) when it cannot be read."""
     import ezc3d
 
+    _check_sections(path)
     try:
         return ezc3d.c3d(str(path), extract_forceplat_data=forceplates)
     except Exception as exc:  # ezc3d raises OSError, RuntimeError, ValueError... depending on the damage
@@ -31,25 +65,97 @@ def _read_c3d(path: Path, *, forceplates: bool = False):
         ) from exc
 
 
-def _c3d_header_frames(path: Path) -> int | None:
-    """Number of frames the C3D header announces, read from the file's own bytes (None if unreadable).
+def _c3d_raw_frames(path: Path) -> tuple[int | None, int | None, int | None]:
+    """Frame counts read from the file's own bytes: ``(header, parameter, bytes)``.
 
     ezc3d rewrites its header copy and POINT:FRAMES to the frames it managed to read, so a
-    truncated file cannot be recognised from them. The header's words 4 and 5 hold the first
-    and last frame numbers; the processor type (byte 4 of the parameter section) gives the
-    byte order (86 = MIPS, big-endian).
+    truncated file or a corrupt count cannot be recognised from them. Here: the header's
+    words 4 and 5 (first and last frame numbers), POINT:FRAMES as stored in the parameter
+    section, and how many whole frames the bytes after the data start hold (points: 4 values
+    each, plus the analog samples of a frame; 2-byte integers, or 4-byte floats when the
+    header's scale factor is negative). The processor type (byte 4 of the parameter section)
+    gives the byte order (84 Intel, 85 DEC: little-endian, 86 MIPS: big-endian). None where
+    unreadable.
     """
+    lay = header_layout(path)
+    if lay is None:
+        return None, None, None
+    raw = path.read_bytes()
+    header = lay["last"] - lay["first"] + 1 if lay["last"] >= lay["first"] else None
+    frame_bytes = (4 * lay["points"] + lay["analog_per_frame"]) * (4 if lay["float"] else 2)
+    data_at = max(lay["data_block"] - 1, 0) * 512
+    in_bytes = (len(raw) - data_at) // frame_bytes if frame_bytes and data_at <= len(raw) else None
+    return header, _raw_point_frames(raw, lay["param_at"], lay["order"], lay["processor"]), in_bytes
+
+
+def _raw_point_frames(raw: bytes, at: int, order: str, processor: int) -> int | None:
+    """POINT:FRAMES as stored in the parameter section starting at byte ``at`` (None if absent)."""
+    pos, end, point_id = at + 4, min(len(raw), at + 512 * max(raw[at + 2], 1)), None
+    entries = []
     try:
-        with open(path, "rb") as fh:
-            head = fh.read(512)
-            param_block = head[0]
-            fh.seek(max(param_block - 1, 0) * 512)
-            param_head = fh.read(4)
-        order = ">" if len(param_head) == 4 and param_head[3] == 86 else "<"
-        first, last = struct.unpack(order + "HH", head[6:10])
-    except (OSError, IndexError, struct.error):
+        while pos + 2 <= end:
+            n_char, gid = struct.unpack("bb", raw[pos : pos + 2])
+            if n_char == 0:
+                break
+            name = raw[pos + 2 : pos + 2 + abs(n_char)].decode("latin-1").upper()
+            off_at = pos + 2 + abs(n_char)
+            offset = struct.unpack(order + "h", raw[off_at : off_at + 2])[0]
+            if gid < 0 and name == "POINT":
+                point_id = -gid
+            elif gid > 0:
+                entries.append((gid, name, off_at + 2))
+            if offset <= 0:
+                break
+            pos = off_at + offset
+        for gid, name, body in entries:
+            if gid != point_id or name != "FRAMES":
+                continue
+            kind, n_dims = struct.unpack("bB", raw[body : body + 2])
+            data = body + 2 + n_dims
+            if kind == 2:
+                value = struct.unpack(order + "H", raw[data : data + 2])[0]
+            elif kind == 4 and processor != 85:
+                value = struct.unpack(order + "f", raw[data : data + 4])[0]
+            else:
+                return None
+            return int(value) if value > 0 else None
+    except (IndexError, struct.error, UnicodeDecodeError):
         return None
-    return last - first + 1 if last >= first else None
+    return None
+
+
+def _check_frame_count(path: Path, n_frames: int, where: str) -> None:
+    """TrialFileError for a truncated file; a warning for a corrupt frame count whose data are complete.
+
+    Truncated: the file's bytes end before the frames its header and POINT:FRAMES announce.
+    Corrupt count: the header and POINT:FRAMES disagree, one of them agrees with the frames
+    the bytes hold and ezc3d read, and the other announces more: the data are all there.
+    """
+    header, param, in_bytes = _c3d_raw_frames(path)
+    claims = [c for c in (header, param) if c is not None]
+    if not claims or n_frames >= max(claims):
+        if header is not None and param is not None and header != param and n_frames == param:
+            warnings.warn(
+                f"{where}corrupt C3D header: its first/last frame words announce {header} frames but "
+                f"POINT:FRAMES and the data hold {n_frames}; read all {n_frames}.",
+                stacklevel=4,
+            )
+        return
+    announced = max(claims)
+    if in_bytes is not None and in_bytes < announced and n_frames in claims and in_bytes >= n_frames:
+        bad, word = (header, "the header's last-frame word") if n_frames == param else (param, "POINT:FRAMES")
+        if bad == announced:
+            warnings.warn(
+                f"{where}corrupt C3D header (not a truncated file): {word} announces {bad} frames but the "
+                f"file holds the data of {n_frames}, as its other frame count says; read all {n_frames}.",
+                stacklevel=4,
+            )
+            return
+    held = f" (its bytes hold {in_bytes})" if in_bytes is not None else ""
+    raise TrialFileError(
+        f"{where}truncated C3D: the header announces {announced} frames but only {n_frames} could be read"
+        f"{held}: the file ends early. Copy or export the file again."
+    )
 
 
 def _param(c3d, group: str, name: str, default=None):
@@ -149,14 +255,9 @@ def _load_c3d(path: Path, name: str, units: str | None) -> Trial:
         raise TrialFileError(f"{where}unexpected point data of shape {points.shape} from ezc3d")
     n_markers, n_frames = points.shape[1], points.shape[2]
     hdr = c3d["header"]["points"]
-    expected = _c3d_header_frames(path)
     if n_frames == 0:
         raise TrialFileError(f"{where}the file holds no frames of marker data; record or export the trial again.")
-    if expected is not None and n_frames < expected:
-        raise TrialFileError(
-            f"{where}truncated C3D: the header announces {expected} frames but only {n_frames} could be read. "
-            "Copy or export the file again."
-        )
+    _check_frame_count(path, n_frames, where)
     if n_markers == 0:
         raise TrialFileError(f"{where}the file holds no marker trajectories (POINT:USED is 0).")
     rate = float(np.ravel(_param(c3d, "POINT", "RATE", [hdr["frame_rate"]]))[0])
@@ -164,30 +265,28 @@ def _load_c3d(path: Path, name: str, units: str | None) -> Trial:
         rate = float(hdr["frame_rate"])
     if not (math.isfinite(rate) and rate > 0):
         raise TrialFileError(f"{where}POINT:RATE is {rate}, not a positive frame rate; fix the file's rate.")
-    if units is None:
-        file_units = _param(c3d, "POINT", "UNITS")
-        if not file_units or not str(file_units[0]).strip():
-            raise TrialFileError(
-                f"{where}the file does not say its length units (POINT:UNITS is missing or empty); "
-                "pass them with load_trial(path, units='mm') (or 'cm', 'm')."
-            )
-        units = str(file_units[0]).strip()
-    scale = length_scale(units, where=where)
-
-    xyz = np.transpose(points[:3], (2, 1, 0))  # [F, M, 3]
-    residuals = np.asarray(c3d["data"]["meta_points"]["residuals"], dtype=float)
-    if residuals.size == n_frames * n_markers:
-        xyz = xyz.copy()
-        xyz[residuals.reshape(n_markers, n_frames).T < 0] = np.nan
-    markers = _missing_to_nan(xyz) * scale
-    _check_plausible(markers, where, units)
-
+    xyz, invalid = c3d_points(path, c3d, where)  # [F, M, 3] file units; the header's layout where ezc3d's is wrong
+    xyz[invalid] = np.nan
     labels = [s.strip() for s in _c3d_labels(c3d, n_markers)]
     skip = _c3d_non_markers(c3d)
     keep = [i for i, lab in enumerate(labels) if lab not in skip or not lab]
     if not keep:
         raise TrialFileError(f"{where}every point is a model output (angles, forces...): there are no markers.")
-    markers = markers[:, keep]
+    xyz = _missing_to_nan(xyz[:, keep])
+    if units is None:
+        file_units = _param(c3d, "POINT", "UNITS")
+        if not file_units or not str(file_units[0]).strip():
+            units = infer_length_units(xyz, where)  # from the body's size, with a warning
+            if units is None:
+                raise TrialFileError(
+                    f"{where}the file does not say its length units (POINT:UNITS is missing or empty) and the "
+                    f"markers' spread does not tell them; pass them ({_units_fix('mm')}; or cm, m)."
+                )
+        else:
+            units = str(file_units[0]).strip()
+    scale = length_scale(units, where=where)
+    markers = xyz * scale
+    _check_plausible(markers, where, units)
     labels_t = _unique_labels([labels[i] for i in keep], where)
 
     first = _c3d_first_frame(c3d, where)

@@ -32,12 +32,16 @@ Per trial (:func:`write_trial_outputs`):
     solve_seconds, compile_seconds, the calibration and the trial's gaps.
 
 Frames that did not converge (or could not be solved: too few markers) are kept as rows,
-with empty cells (CSV) or NaN (``.mot``), and listed in ``summary.json`` and ``frames.csv``:
-no frame is dropped.
+with empty cells (CSV) or NaN (``.mot``, ``q.npz``: their q, constraint and marker residuals
+too, so that no diverged iterate is mistaken for a result), and listed in ``summary.json``
+and ``frames.csv``: no frame is dropped. The summary's statistics (marker RMS, largest
+constraint residual) are over the converged frames, with the count of those that were not
+(``frames_not_converged``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import warnings
@@ -47,12 +51,17 @@ import numpy as np
 
 from ..kinematics import joint_kinematics
 from ..model import segment_marker_rms
-from ..solver import NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS
+from ..solver import IMPLAUSIBLE, NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS
+
+#: Result codes whose frames have a solution (kept in the files): converged, and converged with an
+#: implausible fit (:func:`gojax.check_fit`; flagged, not hidden).
+SOLVED_CODES = (SUCCESS, IMPLAUSIBLE)
 
 __all__ = [
     "ANGLE_COLUMNS",
     "DISPLACEMENT_COLUMNS",
     "OUTCOME_KEYS",
+    "mask_unconverged",
     "plot_angles",
     "summarise",
     "write_csv",
@@ -82,7 +91,34 @@ OUTCOME_KEYS = {
     NOT_CONVERGED: "not_converged",
     NONFINITE: "nonfinite",
     TOO_FEW_MARKERS: "too_few_markers",
+    IMPLAUSIBLE: "implausible",
 }
+
+
+def mask_unconverged(sol):
+    """``sol`` with NaN q, constraint residual, marker residual and multipliers in every frame
+    whose result is neither SUCCESS nor IMPLAUSIBLE (converged with an implausible fit, flagged by
+    :func:`gojax.check_fit`: kept, its code says so); result codes, steps and timing kept.
+
+    :func:`gojax.joint_kinematics` takes q only: give it ``mask_unconverged(sol).q`` so that
+    frames that did not converge get NaN angles rather than the angles of their last
+    iterate. The command line writes its files from the masked solution. Applying it twice
+    changes nothing.
+    """
+    ok = np.isin(np.asarray(sol.result), SOLVED_CODES)
+
+    def nan_where_not_ok(x):
+        x = np.array(x, dtype=float)
+        x[~ok] = np.nan
+        return x
+
+    return dataclasses.replace(
+        sol,
+        q=nan_where_not_ok(sol.q),
+        constraint_residual=nan_where_not_ok(sol.constraint_residual),
+        marker_residual=nan_where_not_ok(sol.marker_residual),
+        multipliers=nan_where_not_ok(sol.multipliers),
+    )
 
 
 def _fmt(x: float, digits: int = 6) -> str:
@@ -207,24 +243,30 @@ def summarise(
     trial,
     sol,
     *,
-    timing: dict | None = None,
     calibration=None,
     gaps: dict | None = None,
     extra: dict | None = None,
 ) -> dict:
     """The ``summary.json`` content of a solved trial (JSON-friendly; NaN as null).
 
+    Its statistics (``marker_rms_mm``, per marker and segment, ``max_marker_error_mm``,
+    ``max_constraint_residual``) are over the converged frames only (those converged with an
+    implausible fit included: ``implausible_frames`` counts them); ``frames_not_converged``
+    counts the others (null statistics when no frame converged).
+
     Args:
         model: the solved :class:`~gojax.Model`.
         trial: the solved :class:`Trial`.
-        sol: its :class:`~gojax.Solution`.
-        timing: ``{"solve_seconds": s, "compile_seconds": s}`` and optionally ``"staged"``
-            (from :attr:`Solution.timing <gojax.Solution.timing>`); None leaves them null.
+        sol: its :class:`~gojax.Solution`; its :attr:`~gojax.Solution.timing` (seconds,
+            compile seconds, whether the spherical first stage ran) is written, null when
+            it has none (a solution from inside ``jax.jit``).
         calibration: an object whose ``info()`` is written under ``"calibration"``.
         gaps: the marker gaps of the trial (``frames_with_missing_markers``, ``missing_frames``,
             ``longest_gap_frames``, ``segment_short_frames``).
         extra: more keys, written last.
     """
+    timing = getattr(sol, "timing", None)
+    sol = mask_unconverged(sol)
     res = np.asarray(sol.result)
     F = int(res.size)
     mr = np.asarray(sol.marker_residual)
@@ -255,6 +297,9 @@ def summarise(
         "rate_hz": _num(getattr(trial, "rate", float("nan"))),
         "converged_fraction": float(np.mean(res == SUCCESS)) if F else 0.0,
         "converged_frames": int(np.sum(res == SUCCESS)),
+        "frames_not_converged": int(np.sum(~np.isin(res, SOLVED_CODES))),
+        "implausible_frames": int(np.sum(res == IMPLAUSIBLE)),
+        "statistics_over": "converged frames",
         "outcomes": outcomes,
         "max_constraint_residual": max_cr,
         "marker_rms_mm": overall,
@@ -262,11 +307,11 @@ def summarise(
         "marker_rms_mm_per_marker": per_marker,
         "marker_rms_mm_per_segment": {k: _num(v) for k, v in segment_marker_rms(model, mr).items()},
         "markers": list(model.marker_labels),
-        "solve_seconds": None if timing is None else _num(timing["solve_seconds"]),
-        "compile_seconds": None if timing is None else _num(timing["compile_seconds"]),
+        "solve_seconds": None if timing is None else _num(timing.solve_seconds),
+        "compile_seconds": None if timing is None else _num(timing.compile_seconds),
+        "staged_solve": None if timing is None else bool(timing.staged),
+        "fallback_frames": None if timing is None else int(timing.fallback_frames),
     }
-    if timing is not None and "staged" in timing:
-        out["staged_solve"] = bool(timing["staged"])
     if gaps is not None:
         out["gaps"] = {
             "frames_with_missing_markers": gaps["frames_with_missing_markers"],
@@ -276,6 +321,11 @@ def summarise(
         }
     if calibration is not None:
         out["calibration"] = calibration.info()
+        ms = getattr(calibration, "markerset", None)
+        if getattr(ms, "roles", None):  # how the labels were read: label -> role, and the labels not used
+            out["calibration"]["protocol"] = ms.protocol
+            out["calibration"]["marker_roles"] = dict(ms.roles)
+            out["calibration"]["labels_not_used"] = dict(ms.ignored)
     if extra:
         out.update(extra)
     return out
@@ -284,13 +334,17 @@ def summarise(
 def write_trial_outputs(
     out_dir, model, trial, sol, kin=None, summary: dict | None = None, *, plot: bool = True
 ) -> dict:
-    """Write every result file of one solved trial into ``out_dir`` (created); returns name -> path."""
+    """Write every result file of one solved trial into ``out_dir`` (created); returns name -> path.
+
+    Frames that did not converge are NaN in every file (see :func:`mask_unconverged`); ``kin``
+    should come from the masked q (it is computed so when None)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    sol = mask_unconverged(sol)
     if kin is None:
         kin = joint_kinematics(model, sol.q)
     res = np.asarray(sol.result)
-    ok = res == SUCCESS
+    ok = np.isin(res, SOLVED_CODES)
     time = np.asarray(trial.time, float)
     angles, disps = _tables(kin, ok)
     paths = {}

@@ -23,6 +23,63 @@ def _split_row(line: str) -> list[str]:
     return line.split("\t") if "\t" in line else line.split()
 
 
+def _read_text(path: Path, where: str, fix: str) -> str:
+    """The file's text: UTF-8 (with or without a byte-order mark), else Latin-1 (labels such as
+    ``Genou_Médial`` written by Windows software); TrialFileError for binary content (NUL bytes)."""
+    raw = path.read_bytes()
+    if b"\x00" in raw[:65536]:
+        raise TrialFileError(f"{where}not a text file (it holds NUL bytes), so not a TRC." + fix)
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
+
+
+def _row_cells(line: str, n_cols: int, header_width: int, n_markers: int, where: str, lineno: int) -> list[str]:
+    """The ``n_cols`` cells of a data row, or TrialFileError when they cannot be placed exactly.
+
+    A tab-separated row must have ``n_cols`` cells (Frame#, Time, 3 per marker), plus only
+    empty cells after them (trailing tabs). A row of another width than the header's lines is
+    accepted only when its last coordinate cell holds a value: a row that ends in a blank
+    cell at another width could be a missing sample or a deleted or inserted cell, and gojax
+    never pads or shifts cells to guess which. A whitespace-separated row (no tab) must hold
+    exactly ``n_cols`` values: its blank cells would have collapsed.
+    """
+    expected = f"{n_cols} (Frame#, Time and 3 x {n_markers} coordinates, as the header on lines 4-5 names them)"
+    never = " gojax does not pad or shift cells: it would put values in the wrong markers."
+    if "\t" not in line:
+        cells = line.split()
+        if len(cells) != n_cols:
+            raise TrialFileError(
+                f"{where}line {lineno} is separated by spaces and has {len(cells)} values where {expected} are "
+                "expected: in a space-separated row, blank cells (missing samples) collapse, so which value "
+                "belongs to which marker cannot be told." + never + " Export the file with tabs (blank cells "
+                "for missing samples) or write missing samples as NaN."
+            )
+        return cells
+    cells = line.rstrip("\r\n").split("\t")
+    if len(cells) < n_cols:
+        raise TrialFileError(
+            f"{where}line {lineno} has {len(cells)} cells where {expected} are expected: a cell is missing "
+            "(deleted, or the row cut short)." + never + " Re-export the file, or repair the row (a blank "
+            "cell, between two tabs, for each missing coordinate)."
+        )
+    extra = [c for c in cells[n_cols:] if c.strip()]
+    if extra:
+        raise TrialFileError(
+            f"{where}line {lineno} has {len(cells)} cells with values beyond the {n_cols} expected "
+            f"(Frame#, Time and 3 x {n_markers} coordinates): a cell was inserted, or the header names too few "
+            "markers." + never + " Re-export the file, or repair the row."
+        )
+    if len(cells) != max(header_width, n_cols) and not cells[n_cols - 1].strip():
+        raise TrialFileError(
+            f"{where}line {lineno} has {len(cells)} cells where the header's lines have {header_width}, and its "
+            f"last coordinate (cell {n_cols}) is blank: a missing sample cannot be told from a deleted or "
+            "inserted cell." + never + " Re-export the file with the same number of cells on every line."
+        )
+    return cells[:n_cols]
+
+
 def _parse_float(cell: str, where: str, lineno: int) -> float:
     cell = cell.strip()
     if not cell or cell.lower() in ("nan", "-nan", "na", "n/a"):
@@ -44,10 +101,7 @@ def _load_trc(path: Path, name: str, units: str | None) -> Trial:
         "NumMarkers Units OrigDataRate OrigDataStartFrame OrigNumFrames), their values, 'Frame# Time "
         "<marker labels>', and 'X1 Y1 Z1 ...'; re-export the file (e.g. with OpenSim or the capture software)."
     )
-    try:
-        text = path.read_text(encoding="utf-8-sig", errors="strict")
-    except UnicodeDecodeError:
-        raise TrialFileError(f"{where}not a text file, so not a TRC." + fix) from None
+    text = _read_text(path, where, fix)
     lines = text.splitlines()
     if len(lines) < 5:
         raise TrialFileError(f"{where}only {len(lines)} line(s), a TRC header alone has 5." + fix)
@@ -92,18 +146,19 @@ def _load_trc(path: Path, name: str, units: str | None) -> Trial:
     n_markers = len(labels)
     n_cols = 2 + 3 * n_markers
 
+    header_width = max(len(_split_row(lines[4])), len(label_cells)) if "\t" in lines[4] + lines[3] else n_cols
     times, rows = [], []
+    unfinished = len(lines) if not text.endswith(("\n", "\r")) else None  # the line a truncation cut
     for lineno, line in enumerate(lines[5:], start=6):
         if not line.strip():
             continue
-        cells = _split_row(line)
-        extra = [c for c in cells[n_cols:] if c.strip()]
-        if extra:
+        if lineno == unfinished and "\t" in line and (n_cells := len(line.split("\t"))) < header_width:
             raise TrialFileError(
-                f"{where}line {lineno} has {len(cells)} cells with values beyond the {n_cols} expected "
-                f"(Frame#, Time and 3 x {n_markers} coordinates)." + fix
+                f"{where}the file ends in the middle of line {lineno} (no end of line, {n_cells} "
+                f"cells where the header's lines have {header_width}): a truncated copy? Its last value may be "
+                "cut short, so gojax does not read it. Copy or export the file again, or delete the line."
             )
-        cells = cells[:n_cols] + [""] * (n_cols - len(cells))
+        cells = _row_cells(line, n_cols, header_width, n_markers, where, lineno)
         values = [_parse_float(c, where, lineno) for c in cells]
         times.append(values[1])
         rows.append(values[2:])

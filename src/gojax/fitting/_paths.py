@@ -58,7 +58,10 @@ def path_arrays(model: Model, joint: str, flexion, n_up: int, n_down: int):
     x0, _, fe0 = passive._reference_flexion(fixed, joint)
     up = fe0 + jnp.arange(n_up, dtype=x0.dtype)
     down = fe0 - jnp.arange(1, n_down + 1, dtype=x0.dtype)
-    q_fixed, _, _, res = passive._path(fixed, joint, x0, up, down, flexion)
+    grid = jnp.concatenate([up, down])
+    restart = jnp.zeros(grid.shape[0], bool).at[jnp.asarray([0, n_up])].set(True)  # up from fe0, then down
+    xs = passive._continuation(fixed, joint, x0, grid, restart)
+    q_fixed, _, _, res = passive._path_chunk(fixed, joint, grid, xs, jnp.asarray(flexion, x0.dtype))
     ok = res < PATH_TOL
     x = jax.vmap(lambda xf, t, okf: implicit_solution(functools.partial(_closure, joint), xf, (model, t), okf))(
         q_fixed[:, jd.distal], flexion, ok

@@ -14,9 +14,11 @@ from ._natural import (
     direction_matrix,
     geometry,
     interpolation_matrix,
+    inverse3,
     point,
     point_coordinates,
     rigid_body_constraints,
+    solve3,
     split,
 )
 
@@ -36,6 +38,8 @@ __all__ = [
     "rigid_body_constraints",
     "point_coordinates",
     "direction_coordinates",
+    "inverse3",
+    "solve3",
     "DISTAL",
     "PROXIMAL",
 ]

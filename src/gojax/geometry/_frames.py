@@ -63,8 +63,7 @@ def segment_frame(q: Float[Array, "*batch 12"], kind: str = "uv"):
     u, rP, rD, w = natural.split(q)
     B = b_matrix(*natural.geometry(q), kind=kind)
     M = jnp.stack([u, rP - rD, w], axis=-1)
-    # R = M B^-1  <=>  B^T R^T = M^T
-    R = jnp.swapaxes(jnp.linalg.solve(jnp.swapaxes(B, -1, -2), jnp.swapaxes(M, -1, -2)), -1, -2)
+    R = M @ natural.inverse3(B)  # no LAPACK call: see natural.inverse3
     origin = rD if kind == "wu" else rP
     return R, origin
 
@@ -79,7 +78,7 @@ def frame_to_natural(p, length, alpha, beta, gamma, kind: str = "uv", direction:
     ``direction=True``, ``p`` is a direction and no origin shift applies.
     """
     B = b_matrix(length, alpha, beta, gamma, kind=kind)
-    n = jnp.linalg.solve(B, jnp.asarray(p)[..., None])[..., 0]
+    n = natural.solve3(B, jnp.asarray(p, dtype=B.dtype))
     if kind == "wu" and not direction:
         n = n + jnp.asarray(natural.DISTAL)
     return n

@@ -33,6 +33,8 @@ __all__ = [
     "rigid_body_constraints",
     "point_coordinates",
     "direction_coordinates",
+    "inverse3",
+    "solve3",
     "DISTAL",
     "PROXIMAL",
 ]
@@ -147,6 +149,27 @@ def _basis_matrix(q):
     return jnp.stack([u, v, w], axis=-1)  # columns u, v, w
 
 
+def inverse3(A: Float[Array, "*batch 3 3"]) -> Float[Array, "*batch 3 3"]:
+    """Inverse of ``[..., 3, 3]`` matrices by the adjugate (cross products of the columns).
+
+    Plain XLA operations, not ``jnp.linalg.solve``/``inv``: on the CPU those are LAPACK
+    custom calls that fan a large batch out onto XLA's intra-op thread pool and wait for it;
+    called from a worker of that same pool (XLA does so once arrays are large enough to be
+    split), every worker can end up waiting on tasks no free worker will run, a deadlock
+    (seen with 100,000 frames; see :func:`gojax.kinematics.mechanism_path`). The frames of
+    natural coordinates are well conditioned (near-orthogonal axes), where the adjugate is
+    as accurate as a factorisation."""
+    a, b, c = A[..., :, 0], A[..., :, 1], A[..., :, 2]
+    bc, ca, ab = jnp.cross(b, c), jnp.cross(c, a), jnp.cross(a, b)
+    det = jnp.sum(a * bc, -1)[..., None, None]
+    return jnp.stack([bc, ca, ab], -2) / det
+
+
+def solve3(A: Float[Array, "*batch 3 3"], b: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3"]:
+    """``A^-1 b`` for ``[..., 3, 3]`` matrices, by :func:`inverse3` (no LAPACK call)."""
+    return jnp.einsum("...ij,...j->...i", inverse3(A), b)
+
+
 @float64
 def point_coordinates(q: Float[Array, "*batch 12"], r: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3"]:
     """Natural coordinates of the point ``r`` in segment ``q``.
@@ -155,10 +178,10 @@ def point_coordinates(q: Float[Array, "*batch 12"], r: Float[Array, "*batch 3"])
     (Desroches et al. 2010), i.e. Cramer's rule on ``[u v w] n = r - rP``.
     """
     _, rP, _, _ = split(q)
-    return jnp.linalg.solve(_basis_matrix(q), (r - rP)[..., None])[..., 0]
+    return solve3(_basis_matrix(q), r - rP)
 
 
 @float64
 def direction_coordinates(q: Float[Array, "*batch 12"], d: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3"]:
     """Natural coordinates of the direction ``d`` in segment ``q`` (``[u v w] n = d``)."""
-    return jnp.linalg.solve(_basis_matrix(q), d[..., None])[..., 0]
+    return solve3(_basis_matrix(q), d)

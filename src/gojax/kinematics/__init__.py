@@ -8,7 +8,14 @@ from ._jcs import (
     joint_kinematics,
     joint_matrix,
 )
-from ._passive import MechanismPath, mechanism_path, path_transforms, reference_pose, relative_motion_jacobian
+from ._passive import (
+    PATH_CHUNK,
+    MechanismPath,
+    mechanism_path,
+    path_transforms,
+    reference_pose,
+    relative_motion_jacobian,
+)
 
 __all__ = [
     "JointKinematics",
@@ -22,4 +29,5 @@ __all__ = [
     "reference_pose",
     "relative_motion_jacobian",
     "path_transforms",
+    "PATH_CHUNK",
 ]

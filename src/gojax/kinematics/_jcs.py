@@ -39,6 +39,7 @@ from jaxtyping import Array, Float
 
 from .._config import float64
 from ..geometry import _frames as frames
+from ..geometry import _natural as natural
 from ..model._model import Model
 
 __all__ = [
@@ -103,7 +104,7 @@ def _zyx(R):
 
 def _decompose(d, e1, e2, e3):
     E = jnp.stack([e1, e2, e3], -1)
-    return jnp.linalg.solve(E, d[..., None])[..., 0]
+    return natural.solve3(E, d)
 
 
 def _unit(x):

@@ -66,7 +66,7 @@ def _point_to_natural(x_m, geom, segment, role, is_foot, direction=False):
     x = jnp.asarray(x_m, dtype=float)
     if is_foot:
         x = _to_buw_axes(x)
-    n = jnp.linalg.solve(B, x)
+    n = natural.solve3(B, x)
     return n if direction else n + shift
 
 

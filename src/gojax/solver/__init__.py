@@ -18,7 +18,7 @@ from ._markers import MissingMarkersWarning, as_marker_array
 from ._moments import MarkerMoments, marker_moments
 from ._newton import al_frame, batched, kkt_frame, kkt_residual
 from ._padding import pad_markers, padded_model
-from ._results import NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
+from ._results import IMPLAUSIBLE, NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import BATCHINGS, AugmentedLagrangian, KKTNewton, Padding, RigidSQP, Solver
 from ._solve import frame_sharding, solve
 from ._sqp import full_multipliers, marker_gradient_hessian, project_to_rigid, solve_sqp
@@ -26,7 +26,7 @@ from ._sqp import full_multipliers, marker_gradient_hessian, project_to_rigid, s
 __all__ = [
     # the entry point, its settings and results
     "solve", "Solver", "RigidSQP", "KKTNewton", "AugmentedLagrangian", "Padding", "BATCHINGS",
-    "Solution", "Timing", "RESULT_NAMES", "SUCCESS", "NOT_CONVERGED", "NONFINITE", "TOO_FEW_MARKERS",
+    "Solution", "Timing", "RESULT_NAMES", "SUCCESS", "NOT_CONVERGED", "NONFINITE", "IMPLAUSIBLE", "TOO_FEW_MARKERS",
     "MissingMarkersWarning",
     # the pieces below it
     "as_marker_array", "solve_arrays", "take_where", "implicit_solution", "kkt_residual", "kkt_frame", "al_frame",

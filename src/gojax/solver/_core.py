@@ -34,21 +34,11 @@ def is_staged(model: Model, solver: Solver) -> bool:
 
 
 def _spherical_start(model: Model, solver: Solver, q0, m, weights, moments):
-    """A few steps of ``model`` with spherical knee and ankle from ``q0``: the start of the
-    final solve (frames whose steps failed keep ``q0``)."""
-    start = solver.spherical_start
-    q, _, code, _ = solve_sqp(
-        spherical_version(model),
-        q0,
-        m,
-        weights,
-        constraint_tol=solver.constraint_tol,
-        step_tol=start.step_tol,
-        max_steps=start.max_steps,
-        chunk_frames=start.chunk_frames,
-        max_step=start.max_step,
-        moments=moments,
-    )
+    """A few steps of ``model`` with spherical knee and ankle from ``q0``
+    (:attr:`Solver.spherical_start`): the start of the final solve (frames whose steps
+    failed keep ``q0``)."""
+    lam0 = jnp.zeros((q0.shape[0], 0), q0.dtype)  # unused by the rigid SQP
+    q, _, code, _ = _run_method(spherical_version(model), solver, solver.spherical_start, q0, lam0, m, weights, moments)
     return jnp.where((code != NONFINITE)[:, None, None], q, q0)
 
 

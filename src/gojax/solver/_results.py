@@ -8,15 +8,27 @@ import equinox as eqx
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-__all__ = ["Solution", "Timing", "RESULT_NAMES", "SUCCESS", "NOT_CONVERGED", "NONFINITE", "TOO_FEW_MARKERS"]
+__all__ = [
+    "Solution",
+    "Timing",
+    "RESULT_NAMES",
+    "SUCCESS",
+    "NOT_CONVERGED",
+    "NONFINITE",
+    "TOO_FEW_MARKERS",
+    "IMPLAUSIBLE",
+]
 
 SUCCESS, NOT_CONVERGED, NONFINITE, TOO_FEW_MARKERS = 0, 1, 2, 3
+#: Set by :func:`gojax.check_fit`, never by the solver: converged, but the markers are beyond the static calibration.
+IMPLAUSIBLE = 4
 #: Meaning of the per-frame result codes of :class:`Solution`.
 RESULT_NAMES = {
     SUCCESS: "converged",
     NOT_CONVERGED: "not converged within the step limit (constraint or stationarity tolerance not met)",
     NONFINITE: "non-finite iterate (singular system or divergence)",
     TOO_FEW_MARKERS: "a segment had fewer than 3 non-collinear visible markers in this frame (q is NaN)",
+    IMPLAUSIBLE: "converged, implausible fit (the markers do not match the static calibration; see gojax.check_fit)",
 }
 
 

@@ -15,9 +15,13 @@ from ._compare import (
 )
 from ._demo import run_demo
 from ._report import markdown_table, write_figures, write_tables, write_validation
+from ._vendor import compare_vendor_angles, plot_vendor_comparison, read_vendor_angles
 
 __all__ = [
     "synthetic",
+    "compare_vendor_angles",
+    "read_vendor_angles",
+    "plot_vendor_comparison",
     "PAIRS",
     "CYCLE",
     "ANGLE_COLUMNS",

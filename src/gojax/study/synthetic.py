@@ -178,7 +178,12 @@ def _compose(parent, local):
     return Rp @ Rl, np.einsum("fij,fj->fi", Rp, tl) + tp
 
 
-def _motion(model, kinds, q_ref, hjc, n_frames, rate, cadence_hz):
+def _stage(progress, joint):
+    """``progress(f"{joint} passive path", done, total)`` as a ``(done, total)`` callback, or None."""
+    return None if progress is None else (lambda done, total: progress(f"{joint} passive path", done, total))
+
+
+def _motion(model, kinds, q_ref, hjc, n_frames, rate, cadence_hz, progress=None):
     F = n_frames
     t = np.arange(F) / rate
     phase = (t * cadence_hz) % 1.0
@@ -202,7 +207,7 @@ def _motion(model, kinds, q_ref, hjc, n_frames, rate, cadence_hz):
     elif knee == "S":
         local = _about(kjc, _rot(w_knee, d2r(-c["knee_FE"])) @ _rot(X, d2r(c["knee_AA"])) @ _rot(Y, d2r(c["knee_IER"])))
     else:  # a mechanism: its passive path at the driving flexion
-        local = path_transforms(model, "knee", q_ref, c["knee_FE"])
+        local = path_transforms(model, "knee", q_ref, c["knee_FE"], progress=_stage(progress, "knee"))
     shank = _compose(thigh, local)
     ajc, w_ankle = q_ref[SHANK, 6:9], q_ref[SHANK, 9:12]
     ankle = kinds["ankle"]
@@ -213,7 +218,7 @@ def _motion(model, kinds, q_ref, hjc, n_frames, rate, cadence_hz):
             ajc, _rot(w_ankle, d2r(c["ankle_FE"])) @ _rot(X, d2r(c["ankle_inversion"])) @ _rot(Y, d2r(c["ankle_IER"]))
         )
     else:
-        local = path_transforms(model, "ankle", q_ref, c["ankle_FE"])
+        local = path_transforms(model, "ankle", q_ref, c["ankle_FE"], progress=_stage(progress, "ankle"))
     foot = _compose(shank, local)
     return {PELVIS: pelvis, THIGH: thigh, SHANK: shank, FOOT: foot}, c
 
@@ -298,6 +303,7 @@ def walking_trial(
     seed: int = 0,
     rate: float = 100.0,
     cadence_hz: float = 0.9,
+    progress=None,
 ):
     """A synthetic gait trial of the chosen joint model.
 
@@ -312,6 +318,10 @@ def walking_trial(
         seed: random seed of the noise and of the artefact's directions.
         rate: sampling rate (Hz).
         cadence_hz: gait cycles per second.
+        progress: optional ``progress(stage, done, total)``, called as the passive paths of
+            the P mechanisms are solved (``stage`` e.g. ``"knee passive path"``, ``done`` and
+            ``total`` in frames; they are solved in chunks of :data:`gojax.kinematics.PATH_CHUNK`
+            frames with one compiled program for any ``n_frames``, interruptible between chunks).
 
     Returns:
         ``(model, trial, truth)``: the generating model (built from the reference pose),
@@ -329,7 +339,7 @@ def walking_trial(
         if isinstance(joints, str)
         else _build_model(joints, q_ref, hjc, lm, labels, seg_of, "right")
     )
-    transforms, drivers = _motion(right_model, kinds, q_ref, hjc, n_frames, rate, cadence_hz)
+    transforms, drivers = _motion(right_model, kinds, q_ref, hjc, n_frames, rate, cadence_hz, progress)
     F = n_frames
     q_true = np.zeros((F, 4, 12))
     clean = np.zeros((F, len(labels), 3))

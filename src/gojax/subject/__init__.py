@@ -11,7 +11,7 @@ X anterior, Y up, Z right (:func:`load_standard`).
 """
 
 from .._errors import MarkerSetError, SubjectError
-from ._detection import detect_markerset, get_markerset
+from ._detection import detect_markerset, get_markerset, markerset_from_labels
 from ._functional import (
     FunctionalAxis,
     FunctionalCentre,
@@ -21,6 +21,7 @@ from ._functional import (
     score_centre,
     segment_poses,
 )
+from ._labels import LabelMap, LabelRole, read_labels
 from ._landmarks import DELP_SUBTALAR_AXIS, harrington_hip_centres
 from ._marker_checks import check_trial, select_markers
 from ._markersets import (
@@ -31,9 +32,11 @@ from ._markersets import (
     ResolvedMarkerSet,
     load_markerset,
     match_labels,
+    protocol_of,
 )
 from ._mechanism_alignment import align_mechanisms
-from ._protocols import MARKERSETS
+from ._plausibility import FitCheck, check_fit
+from ._protocols import MARKERSETS, missing_by_model
 from ._static import Calibration, build_model, calibrate_static
 from ._trials import conform_labels, load_standard, quiet_window, rename_labels
 
@@ -49,6 +52,13 @@ __all__ = [
     "get_markerset",
     "load_markerset",
     "match_labels",
+    "markerset_from_labels",
+    "missing_by_model",
+    "protocol_of",
+    # labels as labs write them
+    "read_labels",
+    "LabelMap",
+    "LabelRole",
     # trials
     "load_standard",
     "rename_labels",
@@ -63,6 +73,9 @@ __all__ = [
     "align_mechanisms",
     "select_markers",
     "check_trial",
+    # is a converged fit plausible?
+    "check_fit",
+    "FitCheck",
     # functional calibration
     "score_centre",
     "sara_axis",

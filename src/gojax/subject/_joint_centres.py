@@ -56,17 +56,18 @@ def check_functional(functional: dict | None) -> dict:
     return functional
 
 
-def hip_centre(harrington, functional: dict, static: Trial, frames, notes: list):
-    """The hip centre ``[F, 3]`` of the static frames and its method ("harrington" or "score").
+def hip_centre(harrington, functional: dict, static: Trial, frames, notes: list, method: str = "harrington"):
+    """The hip centre ``[F, 3]`` of the static frames and its method (``method``, the regression
+    that gave ``harrington``: "harrington" or "davis"; or "score").
 
     ``harrington`` is the regression's centre of the modelled side; a functional
     ``"hip_centre"`` replaces it (and a note says how far apart they are).
     """
     if functional.get("hip_centre") is None:
-        return harrington, "harrington"
+        return harrington, method
     hip = _functional_hip(functional["hip_centre"], static, frames)
     d = 1e3 * np.nanmean(np.linalg.norm(hip - harrington, axis=-1))
-    notes.append(f"functional (SCoRE) hip centre, {d:.1f} mm from the Harrington regression")
+    notes.append(f"functional (SCoRE) hip centre, {d:.1f} mm from the {method.capitalize()} regression")
     return hip, "score"
 
 

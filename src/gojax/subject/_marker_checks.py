@@ -97,13 +97,16 @@ def check_trial(model: Model, trial: Trial) -> dict:
         raise SubjectError(f"trial {trial.name!r}: none of the model's markers is ever visible")
     r = _distance_ratio(model, m)
     if r is not None and not 0.7 < r < 1.4:
-        hint = ""
+        hint = ": the two files' markers do not match (a static of another subject, or mislabelled markers?)"
         for f, desc in _UNIT_HINTS:
             if 0.7 < r / f < 1.4:
-                hint = f" ({desc}: load them with the right units=...)"
+                hint = (
+                    f": the two files' units do not match ({desc}); give the right units: --units mm, cm or m "
+                    "on the command line, load_trial(path, units=...) in Python"
+                )
         raise SubjectError(
             f"trial {trial.name!r}: distances between markers of the same segment are {r:.3g} times those "
-            f"of the static: the two files' units or markers do not match{hint}"
+            f"of the static{hint}"
         )
     missing = {lab: int((~vis[:, j]).sum()) for j, lab in enumerate(model.marker_labels) if (~vis[:, j]).any()}
     longest = {lab: g for j, lab in enumerate(model.marker_labels) if (g := _longest_gap(vis[:, j]))}

@@ -8,7 +8,9 @@ A :class:`MarkerSet` is declarative data:
   thigh ``GT`` (greater trochanter), ``LFE``/``MFE`` (lateral/medial femoral epicondyle);
   shank ``FH`` (fibular head), ``TT`` (tibial tuberosity), ``LM``/``MM`` (lateral/medial
   malleolus); foot ``CAL`` (calcaneus), ``MH1``/``MH5`` (first/fifth metatarsal head),
-  ``TOE``.
+  ``TOE``. Protocols without medial markers (Plug-in Gait, CGM, Helen Hayes, Codamotion)
+  also name ``THI`` (the lateral thigh marker or wand) and ``TIB`` (the lateral shank marker
+  or wand), and a knee alignment device ``KAX``, ``KD1``, ``KD2`` (thigh, static only).
 * ``segments``: segment name -> label templates of every marker fixed to it
   (technical markers and clusters, plus anatomical markers on the skin of that
   segment). The markers of a model are those of this list that are present both in
@@ -36,7 +38,9 @@ from .._errors import InputError, MarkerSetError
 __all__ = [
     "MAPPING_EXAMPLE",
     "MarkerSet",
+    "LATERAL_REQUIRED",
     "REQUIRED",
+    "ROLE_MEANINGS",
     "ROLES",
     "ResolvedMarkerSet",
     "SEGMENT_NAMES",
@@ -44,6 +48,8 @@ __all__ = [
     "markerset_from_dict",
     "match_labels",
     "missing_required",
+    "protocol_of",
+    "to_toml",
 ]
 
 #: Segment names, in the model's order (foot, shank, thigh, pelvis).
@@ -52,14 +58,64 @@ SEGMENT_NAMES = ("foot", "shank", "thigh", "pelvis")
 #: Anatomical roles per segment.
 ROLES = {
     "pelvis": ("RASIS", "LASIS", "RPSIS", "LPSIS", "SACRUM"),
-    "thigh": ("GT", "LFE", "MFE"),
-    "shank": ("FH", "TT", "LM", "MM"),
+    "thigh": ("GT", "LFE", "MFE", "THI", "KAX", "KD1", "KD2"),
+    "shank": ("FH", "TT", "LM", "MM", "TIB"),
     "foot": ("CAL", "MH1", "MH5", "TOE"),
 }
 _ALL_ROLES = tuple(r for rs in ROLES.values() for r in rs)
 
+#: What each role is, for messages and written files.
+ROLE_MEANINGS = {
+    "RASIS": "right anterior superior iliac spine",
+    "LASIS": "left anterior superior iliac spine",
+    "RPSIS": "right posterior superior iliac spine",
+    "LPSIS": "left posterior superior iliac spine",
+    "SACRUM": "sacrum (midway between the PSIS)",
+    "GT": "greater trochanter",
+    "LFE": "lateral femoral epicondyle (knee marker)",
+    "MFE": "medial femoral epicondyle",
+    "THI": "lateral thigh marker or wand",
+    "KAX": "knee alignment device, axis marker",
+    "KD1": "knee alignment device, first marker",
+    "KD2": "knee alignment device, second marker",
+    "FH": "head of the fibula",
+    "TT": "tibial tuberosity",
+    "LM": "lateral malleolus (ankle marker)",
+    "MM": "medial malleolus",
+    "TIB": "lateral shank marker or wand",
+    "CAL": "calcaneus (heel)",
+    "MH1": "first metatarsal head",
+    "MH5": "fifth metatarsal head",
+    "TOE": "forefoot (toe) marker",
+}
+
 #: Landmark roles without which a static cannot be calibrated (alternatives: any one of each tuple).
 REQUIRED = (("RASIS",), ("LASIS",), ("RPSIS", "SACRUM"), ("LFE",), ("MFE",), ("LM",), ("MM",), ("MH1", "MH5", "TOE"))
+
+#: The same for a protocol without medial markers (Plug-in Gait-like knee and ankle centres
+#: from the lateral marker, the thigh or shank marker and the knee or ankle width).
+LATERAL_REQUIRED = (
+    ("RASIS",),
+    ("LASIS",),
+    ("RPSIS", "LPSIS", "SACRUM"),
+    ("LFE",),
+    ("THI", "KAX"),
+    ("LM",),
+    ("TIB",),
+    ("MH1", "MH5", "TOE"),
+)
+
+
+def protocol_of(roles) -> str:
+    """The protocol family of a set of landmark roles: ``"medial"`` (both epicondyles and both
+    malleoli: the landmark construction), ``"lateral-only"`` (lateral knee and ankle markers
+    without a medial one: the Plug-in Gait construction), or ``"incomplete"``."""
+    roles = set(roles)
+    if {"LFE", "MFE", "LM", "MM"} <= roles:
+        return "medial"
+    if {"LFE", "LM"} <= roles:
+        return "lateral-only"
+    return "incomplete"
 
 
 MAPPING_EXAMPLE = """\
@@ -138,6 +194,10 @@ class ResolvedMarkerSet:
         missing: labels the set expects that the trial lacks (first alternative of each).
         unknown: trial labels that the set does not use.
         rename: trial label -> canonical label (where they differ only by case or prefix).
+        protocol: "medial", "lateral-only" or "incomplete" (:func:`protocol_of` its landmarks).
+        roles: trial label -> role (``"RASIS"``, ``"LFE"``, ``"thigh marker"``...), every label used.
+        ignored: trial label -> why it is not used (outputs, virtual points, duplicates, ...).
+        notes: what was decided while reading the labels.
     """
 
     name: str
@@ -147,6 +207,26 @@ class ResolvedMarkerSet:
     missing: tuple = ()
     unknown: tuple = ()
     rename: dict = field(default_factory=dict)
+    protocol: str = ""
+    roles: dict = field(default_factory=dict)
+    ignored: dict = field(default_factory=dict)
+    notes: tuple = ()
+
+    def __post_init__(self):
+        if not self.protocol:
+            object.__setattr__(self, "protocol", protocol_of(self.landmarks))
+        if not self.roles:
+            inv = {lab: r for r, lab in self.landmarks.items()}
+            back = {v: k for k, v in self.rename.items()}
+            roles = {}
+            for s in SEGMENT_NAMES:
+                for lab in self.segments.get(s, ()):
+                    roles[back.get(lab, lab)] = inv.get(lab, f"{s} marker")
+            object.__setattr__(self, "roles", roles)
+
+    def one_line(self) -> str:
+        """The label -> role mapping in one line: ``RASI=RASIS RKNE=LFE RTHI=THI ...``."""
+        return " ".join(f"{lab}={role}" for lab, role in self.roles.items())
 
     @property
     def segment_of(self) -> dict:
@@ -337,5 +417,43 @@ def load_markerset(path) -> MarkerSet:
 
 
 def missing_required(resolved: ResolvedMarkerSet) -> list:
-    """Required landmark roles (see :data:`REQUIRED`) that ``resolved`` lacks, as role names."""
-    return ["/".join(alts) for alts in REQUIRED if not any(a in resolved.landmarks for a in alts)]
+    """Required landmark roles that ``resolved`` lacks, as role names: :data:`REQUIRED`, or
+    :data:`LATERAL_REQUIRED` for a ``"lateral-only"`` protocol."""
+    req = LATERAL_REQUIRED if resolved.protocol == "lateral-only" else REQUIRED
+    return ["/".join(alts) for alts in req if not any(a in resolved.landmarks for a in alts)]
+
+
+def _toml_value(v) -> str:
+    # JSON strings and arrays of strings are TOML basic strings and arrays (TOML 1.0: mixed arrays)
+    return json.dumps(v, ensure_ascii=False)
+
+
+def to_toml(markerset: MarkerSet, comments: Mapping | None = None, missing=()) -> str:
+    """``markerset`` as a TOML file that :func:`load_markerset` reads back (see
+    :data:`MAPPING_EXAMPLE`). ``comments``: role or segment -> a comment written beside it
+    (default: the role's meaning); ``missing``: roles written as commented lines to fill in.
+
+    A small writer, not a dependency: the file has three flat tables of strings and arrays
+    of strings, which JSON's string and array syntax writes as valid TOML.
+    """
+    comments = {**ROLE_MEANINGS, **dict(comments or {})}
+    d = markerset.to_dict()
+
+    def line(k, v):
+        c = comments.get(k)
+        return f"{k} = {_toml_value(v)}" + (f"  # {c}" if c else "")
+
+    out = [
+        "# gojax marker set: pass it with --markerset FILE (gojax solve) or markerset=FILE (Python)",
+        f"name = {_toml_value(d['name'])}",
+    ]
+    if d.get("description"):
+        out.append(f"description = {_toml_value(d['description'])}")
+    out += ["", "[prefixes]  # {side} is the modelled limb's prefix, {R}/{L} the right/left ones"]
+    out += [line(k, v) for k, v in d["prefixes"].items()]
+    out += ["", "[landmarks]  # anatomical role = label (or a list of alternatives; the first present wins)"]
+    out += [line(k, v) for k, v in d["landmarks"].items()]
+    out += [f'# {k} = ""  # {ROLE_MEANINGS.get(k, "")}: give its label' for k in missing]
+    out += ["", "[segments]  # every marker fixed to each segment (at least 3 per segment in the trial)"]
+    out += [line(k, v) for k, v in d["segments"].items()]
+    return "\n".join(out) + "\n"

@@ -1,18 +1,25 @@
 """The built-in marker sets: the protocols of the shared sample data.
 
 * ``"opensim-gait2354"``: OpenSim subject01 (``R.ASIS``, ``R.Knee.Lat``...);
-* ``"plug-in-gait"``: Vicon Plug-in-Gait / CGM and the IST sample (``RASI``, ``RTHI``,
-  ``RLFC``/``RKNE``, ``RLMA``/``RANK``...);
+* ``"ist"``: the c3d.org Innovative Sports Training sample (``RASI``, ``RPSI``, ``VSAC``,
+  ``RGRT``, ``RTHI``, ``RLFC``/``RMFC``, ``RTTB``, ``RSHA``, ``RLMA``/``RMMA``, ``RCAL``,
+  ``RPM1``): Plug-in Gait-like names plus medial condyles and malleoli. (0.2.0 called it
+  ``"plug-in-gait"``, which it is not: real Plug-in Gait places no medial marker.)
 * ``"isb"``: ISB / Qualisys names (``R_IAS``, ``R_FLE``, ``R_FAL``...);
 * ``"cast"``: CAST-style clusters with ISB landmarks, the biobuddy sample (``RASIS``,
   ``RTHI1``-``3``, ``RLEG1``-``3``, ``RLFE``, ``RSPH``...).
+
+Labels that none of these fits are read role by role (:func:`gojax.subject.read_labels`):
+Plug-in Gait, CGM, Helen Hayes, Codamotion and BTS Davis files, with lateral knee and
+ankle markers only, are the ``"lateral-only"`` family (:func:`protocol_of`).
+:func:`missing_by_model` says what each joint model lacks.
 """
 
 from __future__ import annotations
 
-from ._markersets import MarkerSet
+from ._markersets import MarkerSet, protocol_of
 
-__all__ = ["MARKERSETS"]
+__all__ = ["MARKERSETS", "RENAMED", "missing_by_model"]
 
 _OPENSIM = MarkerSet(
     name="opensim-gait2354",
@@ -47,10 +54,10 @@ _OPENSIM = MarkerSet(
     },
 )
 
-_PIG = MarkerSet(
-    name="plug-in-gait",
-    description="Vicon Plug-in-Gait / CGM-like labels (RASI, RPSI or SACR, RTHI, RKNE, RTIB, RANK, RHEE, "
-    "RTOE) and the IST C3D sample (VSAC, RGRT, RLFC/RMFC, RTTB, RSHA, RLMA/RMMA, RCAL, RPM1)",
+_IST = MarkerSet(
+    name="ist",
+    description="the c3d.org Innovative Sports Training sample (RASI, RPSI, VSAC, RGRT, RTHI, RLFC/RMFC, "
+    "RTTB, RSHA, RLMA/RMMA, RCAL, RPM1) and Plug-in Gait-like labels with medial markers (RKNM, RMED)",
     prefixes={"right": "R", "left": "L"},
     landmarks={
         "RASIS": "{R}ASI",
@@ -140,4 +147,56 @@ _CAST = MarkerSet(
 )
 
 #: The built-in marker sets, by name.
-MARKERSETS = {m.name: m for m in (_OPENSIM, _PIG, _ISB, _CAST)}
+MARKERSETS = {m.name: m for m in (_OPENSIM, _IST, _ISB, _CAST)}
+
+#: Old built-in names -> why they are gone and what to use.
+RENAMED = {
+    "plug-in-gait": "the built-in set called 'plug-in-gait' in gojax 0.2.0 was the IST sample's protocol (with "
+    "medial markers) and is now called 'ist'; real Plug-in Gait / CGM / Helen Hayes files (lateral knee and "
+    "ankle markers only) are detected without --markerset",
+}
+
+_PELVIS = ("RASIS", "LASIS", "RPSIS/LPSIS/SACRUM")
+_PROXIMAL_CENTRE = {"thigh": "hip centre", "shank": "knee centre", "foot": "ankle centre"}
+
+
+def _joint_needs(joint: str, protocol: str) -> tuple:
+    """Landmark roles (``"A/B"``: either) that one joint of a model needs, for a protocol family."""
+    lateral = protocol == "lateral-only"
+    if joint == "hip":  # Harrington (medial) or Davis (lateral-only) hip centre: the pelvis frame
+        return _PELVIS
+    if joint == "knee":  # centre and axis: the epicondyles, or the lateral marker and the thigh marker (or KAD)
+        return ("LFE", "THI/KAX") if lateral else ("LFE", "MFE")
+    # ankle: the malleoli, or the lateral malleolus and the shank marker; the foot needs a forefoot marker
+    return ("LM", "TIB", "MH1/MH5/TOE") if lateral else ("LM", "MM", "MH1/MH5/TOE")
+
+
+def missing_by_model(roles, segment_counts: dict | None = None, models=None) -> dict:
+    """What each joint model lacks, given the landmark roles found (and the number of markers
+    on each segment): ``{model: [missing items]}``, an empty list when it can be built.
+
+    Every model needs the pelvis (both ASIS and a PSIS or the sacrum), the knee centre and
+    axis, the ankle centre and a forefoot marker; a protocol without medial markers
+    (:func:`protocol_of` ``"lateral-only"``) builds the knee and ankle from the lateral
+    marker, the thigh or shank marker and the knee or ankle width (Plug-in Gait); each
+    segment needs 3 markers tracked in the trial (in such a protocol, a thigh, shank or foot with
+    fewer carries its proximal joint centre as a virtual marker: 2 of its own suffice).
+    """
+    from ..model import JOINT_MODELS
+
+    roles = set(roles)
+    protocol = protocol_of(roles)
+    out = {}
+    for model in models or JOINT_MODELS:
+        miss = []
+        for joint in ("ankle", "knee", "hip"):  # the same landmarks for S, U, H and P joints
+            for need in _joint_needs(joint, protocol):
+                if not any(a in roles for a in need.split("/")) and need not in miss:
+                    miss.append(need)
+        for seg, n in (segment_counts or {}).items():
+            # lateral-only: a segment with fewer than 3 markers carries its proximal joint centre (Plug-in Gait)
+            virtual = _PROXIMAL_CENTRE.get(seg) if protocol == "lateral-only" and n < 3 else None
+            if n + (virtual is not None) < 3:
+                miss.append(f"{seg}: {n} marker(s){f' + the virtual {virtual}' if virtual else ''}, 3 needed")
+        out[model] = miss
+    return out

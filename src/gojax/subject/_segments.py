@@ -196,16 +196,31 @@ def check_sizes(geom, pw: float, where: str):
     desc = ", ".join(
         f"{k} {1e3 * v:.4g} mm (expected {1e3 * lim[k][0]:.0f}-{1e3 * lim[k][1]:.0f})" for k, v in bad.items()
     )
-    ratio = np.median([v / np.mean(lim[k]) for k, v in bad.items()])
-    if ratio < 0.1:
+    # a units error scales every size by the same power of ten: the one that makes them all plausible
+    causes = {
+        10: ("large", "mm declared as cm", "mm"),
+        100: ("large", "cm declared as m", "cm"),
+        1000: ("large", "mm declared as m", "mm"),
+        0.1: ("small", "cm declared as mm", "cm"),
+        0.01: ("small", "m declared as cm", "m"),
+        0.001: ("small", "m declared as mm", "m"),
+    }
+    # (all sizes but one: a landmark-based size, e.g. the thigh from a hip centre placed in mm, may not scale)
+    fits = [f for f in causes if sum(lim[k][0] <= v / f <= lim[k][1] for k, v in vals.items()) >= len(vals) - 1]
+    if fits:
+        f = fits[0]
+        size, what, units = causes[f]
+        times = f if f > 1 else 1 / f
         hint = (
-            f" The sizes are ~{1 / ratio:.0f}x too small: check the units of the file (metres stored but "
-            "declared as mm, or cm?); load it with units='m' / 'cm' (--units)."
+            f" Every size is {times:.0f}x too {size}, as when the file's units are wrong ({what}?): a units "
+            f"problem, not a marker one. Give the right units: --units {units} on the command line, "
+            f"load_trial(path, units={units!r}) in Python."
         )
-    elif ratio > 10:
+    elif (ratio := float(np.median([v / np.mean(lim[k]) for k, v in vals.items()]))) > 3 or ratio < 1 / 3:
+        size = "large" if ratio > 1 else "small"
         hint = (
-            f" The sizes are ~{ratio:.0f}x too large: check the units of the file (mm stored but declared "
-            "as metres?); load it with units='mm' (--units mm)."
+            f" The sizes are ~{max(ratio, 1 / ratio):.0f}x too {size}: check the units and the scale of the file "
+            "(--units mm, cm or m on the command line; load_trial(path, units=...) in Python)."
         )
     else:
         hint = " Check the landmark labels (a marker set mapping) and that the right markers are on the right segments."

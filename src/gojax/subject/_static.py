@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._config import float64
-from .._errors import InputError, SubjectError
+from .._errors import InputError, MarkerSetError, SubjectError
 from ..data import Trial
 from ..geometry import geometry as segment_geometry
 from ..geometry import point_coordinates
@@ -44,8 +44,9 @@ from ._detection import detect_markerset
 from ._joint_centres import check_functional, hip_centre, knee_centre_and_axis
 from ._landmarks import ankle_centre, harrington_hip_centres, knee_centre_axis, unit
 from ._marker_checks import select_markers
-from ._markersets import SEGMENT_NAMES, ResolvedMarkerSet, match_labels
+from ._markersets import SEGMENT_NAMES, ResolvedMarkerSet, match_labels, missing_required
 from ._mechanism_alignment import align_mechanisms
+from ._plugin_gait import VIRTUAL_PREFIX, add_virtual_points, lateral_only, virtual_points
 from ._segments import (
     SEGMENT_INDEX,
     check_segments,
@@ -80,6 +81,10 @@ class Calibration:
             segment over the static frames (0 for a perfectly still static).
         landmarks: per landmark role, its mean position ``[3]`` (m) over the static frames.
         notes: what was decided automatically (for reports).
+        plugin_gait: how the Plug-in Gait construction was made (measurements in mm, wands,
+            virtual landmarks) when the static lacks medial markers, else None.
+        virtual: the :class:`~gojax.subject._plugin_gait.VirtualPoint` s (joint centres carried as
+            markers of segments with fewer than 3 markers) that :meth:`prepare` adds to a trial.
     """
 
     model: Model
@@ -97,6 +102,8 @@ class Calibration:
     marker_spread_mm: dict
     landmarks: dict = field(default_factory=dict)
     notes: tuple = ()
+    plugin_gait: dict | None = None
+    virtual: tuple = ()
 
     def model_for(self, labels) -> Model:
         """The model restricted to the markers among ``labels`` (a trial's labels)."""
@@ -104,8 +111,12 @@ class Calibration:
 
     def prepare(self, trial: Trial) -> Trial:
         """``trial`` with its labels renamed to the model's (matched ignoring case and a
-        ``Subject:`` prefix), ready for :func:`gojax.solve`."""
-        return conform_labels(trial, self.model.marker_labels)
+        ``Subject:`` prefix) and the virtual joint-centre markers added (Plug-in Gait protocols
+        with two markers on a segment), ready for :func:`gojax.solve`."""
+        real = [lab for lab in self.model.marker_labels if not lab.startswith(VIRTUAL_PREFIX)]
+        src = [lab for vp in self.virtual for lab in vp.source_labels if not lab.startswith(VIRTUAL_PREFIX)]
+        trial = conform_labels(trial, list(dict.fromkeys(real + src)))
+        return add_virtual_points(trial, self.virtual) if self.virtual else trial
 
     def info(self) -> dict:
         """JSON-friendly description (sizes in mm)."""
@@ -123,6 +134,7 @@ class Calibration:
             "pelvis_depth_mm": 1e3 * self.pelvis_depth,
             "segment_lengths_mm": {n: 1e3 * float(v) for n, v in zip(SEGMENTS, np.asarray(self.model.length))},
             "marker_spread_mm": self.marker_spread_mm,
+            "plugin_gait": self.plugin_gait,
             "notes": list(self.notes),
         }
 
@@ -252,6 +264,8 @@ def calibrate_static(
     units: str | None = None,
     weights: dict | None = None,
     mechanism_reference: str = "static",
+    measurements=None,
+    hip_regression: str = "davis",
 ) -> Calibration:
     """Calibrate a lower-limb model on a static trial.
 
@@ -275,6 +289,14 @@ def calibrate_static(
         mechanism_reference: "static" (default): P mechanisms have their reference pose at
             the static (see :func:`align_mechanisms`); "frames": the published constants
             stay in each segment's anatomical frame (frames coincide at the reference).
+        measurements: a :class:`~gojax.data.SubjectMeasurements` (leg length, knee and ankle
+            widths...; :func:`gojax.read_measurements`) for a static without medial epicondyle
+            or malleolus markers (Plug-in Gait, CGM, Helen Hayes): the joint centres then follow
+            the Plug-in Gait construction (:mod:`gojax.subject._plugin_gait`), with virtual medial
+            landmarks. A C3D static's PROCESSING group fills what it lacks; defaults (with a
+            warning) the rest.
+        hip_regression: for such a static, "davis" (Davis et al. 1991, Plug-in Gait's) or
+            "harrington" (Harrington et al. 2007). Statics with medial markers keep Harrington.
 
     Raises:
         MarkerSetError: a landmark is missing (the message lists missing and unknown labels).
@@ -293,21 +315,36 @@ def calibrate_static(
     kinds = parse_joint_model(joints)
     joints_str = joints if isinstance(joints, str) else "".join(str(kinds[k])[0] for k in ("ankle", "knee", "hip"))
     functional = check_functional(functional)
+    if hip_regression not in ("davis", "harrington"):
+        raise InputError(f"hip_regression must be 'davis' or 'harrington', got {hip_regression!r}")
     notes: list = []
     if not isinstance(static, Trial):
         path = Path(static)
         static, _, axes = load_standard(path, units=units)
         if not axes.confident:
             notes.append(f"lab axes of {path.name} uncertain: {axes.reason}")
-    resolved = detect_markerset(static.labels, side, markerset)
+        if path.suffix.lower() == ".c3d":
+            from ..data import read_processing
+
+            processing = read_processing(path)
+            measurements = processing if measurements is None else measurements.merged(processing)
+    resolved, lateral = _resolve(static, side, markerset)
     static = rename_labels(static, resolved.rename)
+    pig_info = None
+    if lateral:
+        static, resolved, hip_pig, pig_info = lateral_only(static, resolved, measurements, hip_regression, notes)
+        if labels is not None:
+            labels = list(labels) + [lab for lab in static.labels if lab.startswith(VIRTUAL_PREFIX)]
     idx = _static_frames(static, resolved, frames, quiet_seconds, notes)
 
     # joint centres and segments in every static frame, then the averaged geometry
     lm = _landmark_series(static, resolved, idx)
     lm_mean = {r: np.nanmean(v, axis=0, keepdims=True) for r, v in lm.items()}
     hr, hl, pw, pd = harrington_hip_centres(lm)
-    hip, hip_method = hip_centre(hr if side == "right" else hl, functional, static, idx, notes)
+    if lateral and hip_regression == "davis":
+        hip, hip_method = hip_centre(hip_pig[idx], functional, static, idx, notes, method="davis")
+    else:
+        hip, hip_method = hip_centre(hr if side == "right" else hl, functional, static, idx, notes)
     kjc, kaxis, knee_method = knee_centre_and_axis(lm, side, functional, static, idx, notes)
     q_frames = landmark_segments(lm, side, hip, kjc, kaxis, pw)  # [F, 4, 12]
     geom_f = [np.asarray(g) for g in segment_geometry(jnp.asarray(q_frames))]
@@ -328,6 +365,7 @@ def calibrate_static(
 
     wanted = _model_markers(static, resolved, labels)
     wanted, seg_idx, coords, spread_mm = _marker_coordinates(static, resolved, wanted, idx, q_frames, geom, notes)
+    virtual = virtual_points(static, resolved, wanted, idx) if lateral else ()
     subtalar = subtalar_axis(q_ref[FOOT], side) if kinds["ankle"] == "U" else None
     joint_objs = build_joints(joints, jnp.asarray(q_ref), jnp.asarray(hip_ref), side=side, subtalar_axis=subtalar)
     model = Model.lower_limb(
@@ -352,7 +390,30 @@ def calibrate_static(
         marker_spread_mm=spread_mm,
         landmarks={r: np.nanmean(v, axis=0) for r, v in lm.items()},
         notes=tuple(notes),
+        plugin_gait=pig_info,
+        virtual=virtual,
     )
+
+
+def _resolve(static: Trial, side: str, markerset):
+    """The static's resolved marker set and whether it is lateral-only: it lacks only the medial
+    epicondyle and/or malleolus among the required landmarks, and has the lateral ones (the
+    Plug-in Gait construction then gives them). Raises the detection's error otherwise."""
+    try:  # the trial itself: labels without data are left out (static-only markers listed in a walk)
+        resolved = detect_markerset(static, side, markerset)
+    except MarkerSetError:
+        resolved = detect_markerset(static, side, markerset, require_landmarks=False)
+        miss = missing_required(resolved)
+        if not miss or not set(miss) <= {"MFE", "MM"} or not {"LFE", "LM"} <= set(resolved.landmarks):
+            raise
+    lateral = not {"MFE", "MM"} <= set(resolved.landmarks)
+    if lateral and not {"LFE", "LM"} <= set(resolved.landmarks):
+        raise MarkerSetError(
+            f"static {static.name!r}: without a medial epicondyle or malleolus marker the knee and ankle centres "
+            "are built from the lateral knee and ankle markers (Plug-in Gait), which it lacks too: "
+            f"roles found {sorted(resolved.landmarks)}"
+        )
+    return resolved, lateral
 
 
 @float64
