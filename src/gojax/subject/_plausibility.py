@@ -346,12 +346,13 @@ def check_fit(calibration, trial, solution) -> FitCheck:
         }
         off = med - static_len[name]
         carriers = [SEGMENTS[a], SEGMENTS[b]]
+        markers = [lab for k, lab in enumerate(labels) if seg_of[k] in (a, b) and measured[k]]
         if abs(off) > thr:
             trial_bad = True
             reasons.append(
                 {
                     "segment": name,
-                    "markers": [lab for k, lab in enumerate(labels) if seg_of[k] in (a, b) and measured[k]],
+                    "markers": markers,
                     "check": "length",
                     "scope": "trial",
                     "frames": int(ok.sum()),
@@ -369,7 +370,7 @@ def check_fit(calibration, trial, solution) -> FitCheck:
                 reasons.append(
                     {
                         "segment": name,
-                        "markers": [lab for k, lab in enumerate(labels) if seg_of[k] in (a, b) and measured[k]],
+                        "markers": markers,
                         "check": "length",
                         "scope": "frames",
                         "frames": int(hit.sum()),
