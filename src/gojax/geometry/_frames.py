@@ -16,12 +16,12 @@ axes in the laboratory frame). Three choices of frame are used:
 
 from __future__ import annotations
 
-import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._config import float64
 from .._errors import InputError
 from . import _natural as natural
+from ._namespace import namespace
 
 __all__ = ["b_matrix", "segment_frame", "frame_to_natural", "natural_to_frame"]
 
@@ -31,26 +31,27 @@ KINDS = ("uv", "wu", "uw")
 @float64
 def b_matrix(length, alpha, beta, gamma, kind: str = "uv") -> Float[Array, "*batch 3 3"]:
     """The ``B`` matrix of a segment of shape (L, alpha, beta, gamma) (metres, radians)."""
-    L = jnp.asarray(length)
-    ca, cb, cg = jnp.cos(alpha), jnp.cos(beta), jnp.cos(gamma)
-    sb, sg = jnp.sin(beta), jnp.sin(gamma)
-    zero = jnp.zeros_like(L * ca)
-    one = jnp.ones_like(zero)
+    xp = namespace(length, alpha, beta, gamma)
+    L = xp.asarray(length)
+    ca, cb, cg = xp.cos(alpha), xp.cos(beta), xp.cos(gamma)
+    sb, sg = xp.sin(beta), xp.sin(gamma)
+    zero = xp.zeros_like(L * ca)
+    one = xp.ones_like(zero)
     if kind == "uv":
         w2 = (ca - cb * cg) / sg
-        w3 = jnp.sqrt(1.0 - cb**2 - w2**2)
+        w3 = xp.sqrt(1.0 - cb**2 - w2**2)
         rows = [[one, L * cg, cb], [zero, L * sg, w2], [zero, zero, w3]]
     elif kind == "wu":
         v1 = (cg - ca * cb) / sb  # the whole numerator is divided by sin(beta)
-        v2 = jnp.sqrt(1.0 - ca**2 - v1**2)
+        v2 = xp.sqrt(1.0 - ca**2 - v1**2)
         rows = [[sb, L * v1, zero], [zero, L * v2, zero], [cb, L * ca, one]]
     elif kind == "uw":
         v3 = (ca - cg * cb) / sb
-        v2 = jnp.sqrt(1.0 - cg**2 - v3**2)
+        v2 = xp.sqrt(1.0 - cg**2 - v3**2)
         rows = [[one, L * cg, cb], [zero, L * v2, zero], [zero, L * v3, sb]]
     else:
         raise InputError(f"unknown frame kind {kind!r}; expected one of {KINDS}")
-    return jnp.stack([jnp.stack([jnp.broadcast_to(x, zero.shape) for x in r], -1) for r in rows], -2)
+    return xp.stack([xp.stack([xp.broadcast_to(x, zero.shape) for x in r], -1) for r in rows], -2)
 
 
 @float64
@@ -62,7 +63,7 @@ def segment_frame(q: Float[Array, "*batch 12"], kind: str = "uv"):
     """
     u, rP, rD, w = natural.split(q)
     B = b_matrix(*natural.geometry(q), kind=kind)
-    M = jnp.stack([u, rP - rD, w], axis=-1)
+    M = namespace(q).stack([u, rP - rD, w], axis=-1)
     R = M @ natural.inverse3(B)  # no LAPACK call: see natural.inverse3
     origin = rD if kind == "wu" else rP
     return R, origin
@@ -77,18 +78,20 @@ def frame_to_natural(p, length, alpha, beta, gamma, kind: str = "uv", direction:
     not ``(B^T)^-1``: the two differ for non-orthogonal segments. With
     ``direction=True``, ``p`` is a direction and no origin shift applies.
     """
+    xp = namespace(p, length, alpha, beta, gamma)
     B = b_matrix(length, alpha, beta, gamma, kind=kind)
-    n = natural.solve3(B, jnp.asarray(p, dtype=B.dtype))
+    n = natural.solve3(B, xp.asarray(p, dtype=B.dtype))
     if kind == "wu" and not direction:
-        n = n + jnp.asarray(natural.DISTAL)
+        n = n + xp.asarray(natural.DISTAL)
     return n
 
 
 @float64
 def natural_to_frame(n, length, alpha, beta, gamma, kind: str = "uv", direction: bool = False):
     """Inverse of :func:`frame_to_natural`: ``p = B (n - n_origin)``."""
-    n = jnp.asarray(n)
+    xp = namespace(n, length, alpha, beta, gamma)
+    n = xp.asarray(n)
     if kind == "wu" and not direction:
-        n = n - jnp.asarray(natural.DISTAL)
+        n = n - xp.asarray(natural.DISTAL)
     B = b_matrix(length, alpha, beta, gamma, kind=kind)
     return (B @ n[..., None])[..., 0]

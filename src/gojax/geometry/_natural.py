@@ -16,10 +16,10 @@ leading batch shape and are differentiable.
 
 from __future__ import annotations
 
-import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._config import float64
+from ._namespace import namespace
 
 __all__ = [
     "split",
@@ -54,7 +54,7 @@ def split(q: Float[Array, "*batch 12"]):
 @float64
 def assemble(u, rP, rD, w) -> Float[Array, "*batch 12"]:
     """Inverse of :func:`split`."""
-    return jnp.concatenate([u, rP, rD, w], axis=-1)
+    return namespace(u, rP, rD, w).concatenate([u, rP, rD, w], axis=-1)
 
 
 def _basis(q):
@@ -79,31 +79,34 @@ def direction(q: Float[Array, "*batch 12"], n: Float[Array, "*batch 3"]) -> Floa
 @float64
 def interpolation_matrix(n: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3 12"]:
     """``N(n) = [n1 I, (1 + n2) I, -n2 I, n3 I]`` so that ``point(q, n) == N(n) @ q``."""
-    eye = jnp.eye(3, dtype=jnp.result_type(n, float))
+    xp = namespace(n)
+    eye = xp.eye(3, dtype=xp.result_type(n, float))
     n1, n2, n3 = (n[..., i, None, None] for i in range(3))
-    return jnp.concatenate([n1 * eye, (1.0 + n2) * eye, -n2 * eye, n3 * eye], axis=-1)
+    return xp.concatenate([n1 * eye, (1.0 + n2) * eye, -n2 * eye, n3 * eye], axis=-1)
 
 
 @float64
 def direction_matrix(n: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3 12"]:
     """``N_dir(n) = [n1 I, n2 I, -n2 I, n3 I]`` so that ``direction(q, n) == N_dir(n) @ q``."""
-    eye = jnp.eye(3, dtype=jnp.result_type(n, float))
+    xp = namespace(n)
+    eye = xp.eye(3, dtype=xp.result_type(n, float))
     n1, n2, n3 = (n[..., i, None, None] for i in range(3))
-    return jnp.concatenate([n1 * eye, n2 * eye, -n2 * eye, n3 * eye], axis=-1)
+    return xp.concatenate([n1 * eye, n2 * eye, -n2 * eye, n3 * eye], axis=-1)
 
 
 def _angle(a, b):
-    na = jnp.linalg.norm(a, axis=-1)
-    nb = jnp.linalg.norm(b, axis=-1)
-    cross = jnp.linalg.norm(jnp.cross(a, b), axis=-1)
-    return jnp.arctan2(cross, jnp.sum(a * b, axis=-1) * jnp.ones_like(na * nb))
+    xp = namespace(a, b)
+    na = xp.linalg.norm(a, axis=-1)
+    nb = xp.linalg.norm(b, axis=-1)
+    cross = xp.linalg.norm(xp.cross(a, b), axis=-1)
+    return xp.arctan2(cross, xp.sum(a * b, axis=-1) * xp.ones_like(na * nb))
 
 
 @float64
 def geometry(q: Float[Array, "*batch 12"]):
     """Segment shape ``(L, alpha, beta, gamma)`` measured on ``q`` (metres, radians)."""
     u, v, w = _basis(q)
-    return jnp.linalg.norm(v, axis=-1), _angle(v, w), _angle(u, w), _angle(u, v)
+    return namespace(q).linalg.norm(v, axis=-1), _angle(v, w), _angle(u, w), _angle(u, v)
 
 
 @float64
@@ -121,15 +124,16 @@ def rigid_body_constraints(
 
     Units: unitless, metres, unitless, square metres, metres, unitless.
     """
+    xp = namespace(q, length, alpha, beta, gamma)
     u, v, w = _basis(q)
-    dot = lambda a, b: jnp.sum(a * b, axis=-1)  # noqa: E731
-    return jnp.stack(
+    dot = lambda a, b: xp.sum(a * b, axis=-1)  # noqa: E731
+    return xp.stack(
         [
             dot(u, u) - 1.0,
-            dot(u, v) - length * jnp.cos(gamma),
-            dot(u, w) - jnp.cos(beta),
+            dot(u, v) - length * xp.cos(gamma),
+            dot(u, w) - xp.cos(beta),
             dot(v, v) - length**2,
-            dot(v, w) - length * jnp.cos(alpha),
+            dot(v, w) - length * xp.cos(alpha),
             dot(w, w) - 1.0,
         ],
         axis=-1,
@@ -141,12 +145,12 @@ def cross(a: Float[Array, "*batch 3"], b: Float[Array, "*batch 3"]) -> Float[Arr
     """``a x b`` written element-wise (fuses with its neighbours across batch axes)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+    return namespace(a, b).stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _basis_matrix(q):
     u, v, w = _basis(q)
-    return jnp.stack([u, v, w], axis=-1)  # columns u, v, w
+    return namespace(q).stack([u, v, w], axis=-1)  # columns u, v, w
 
 
 def inverse3(A: Float[Array, "*batch 3 3"]) -> Float[Array, "*batch 3 3"]:
@@ -159,15 +163,16 @@ def inverse3(A: Float[Array, "*batch 3 3"]) -> Float[Array, "*batch 3 3"]:
     (seen with 100,000 frames; see :func:`gojax.kinematics.mechanism_path`). The frames of
     natural coordinates are well conditioned (near-orthogonal axes), where the adjugate is
     as accurate as a factorisation."""
+    xp = namespace(A)
     a, b, c = A[..., :, 0], A[..., :, 1], A[..., :, 2]
-    bc, ca, ab = jnp.cross(b, c), jnp.cross(c, a), jnp.cross(a, b)
-    det = jnp.sum(a * bc, -1)[..., None, None]
-    return jnp.stack([bc, ca, ab], -2) / det
+    bc, ca, ab = xp.cross(b, c), xp.cross(c, a), xp.cross(a, b)
+    det = xp.sum(a * bc, -1)[..., None, None]
+    return xp.stack([bc, ca, ab], -2) / det
 
 
 def solve3(A: Float[Array, "*batch 3 3"], b: Float[Array, "*batch 3"]) -> Float[Array, "*batch 3"]:
     """``A^-1 b`` for ``[..., 3, 3]`` matrices, by :func:`inverse3` (no LAPACK call)."""
-    return jnp.einsum("...ij,...j->...i", inverse3(A), b)
+    return namespace(A, b).einsum("...ij,...j->...i", inverse3(A), b)
 
 
 @float64

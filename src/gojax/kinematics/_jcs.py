@@ -31,15 +31,17 @@ are relative to their mean over the frames given.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
-import jax.numpy as jnp
+import jax
 import numpy as np
 from jaxtyping import Array, Float
 
 from .._config import float64
 from ..geometry import _frames as frames
 from ..geometry import _natural as natural
+from ..geometry._namespace import namespace
 from ..model._model import Model
 
 __all__ = [
@@ -80,55 +82,59 @@ class JointKinematics:
 def joint_matrix(q_proximal: Float[Array, "*b 12"], q_distal: Float[Array, "*b 12"], distal_kind: str = "uv"):
     """Rotation ``[..., 3, 3]`` and translation ``[..., 3]`` (metres) of ``T_p^-1 T_d``,
     plus the distal frame's rotation expressed in the proximal frame."""
+    xp = namespace(q_proximal, q_distal)
     Rp, op = frames.segment_frame(q_proximal, "wu")
     Rd, od = frames.segment_frame(q_distal, distal_kind)
-    RpT = jnp.swapaxes(Rp, -1, -2)
+    RpT = xp.swapaxes(Rp, -1, -2)
     R = RpT @ Rd
-    d = jnp.einsum("...ij,...j->...i", RpT, od - op)
+    d = xp.einsum("...ij,...j->...i", RpT, od - op)
     return R, d
 
 
 def _zxy(R):
-    fe = jnp.arctan2(-R[..., 0, 1], R[..., 1, 1])
-    aa = jnp.arcsin(jnp.clip(R[..., 2, 1], -1.0, 1.0))
-    ie = jnp.arctan2(-R[..., 2, 0], R[..., 2, 2])
-    return jnp.stack([fe, aa, ie], -1)
+    xp = namespace(R)
+    fe = xp.arctan2(-R[..., 0, 1], R[..., 1, 1])
+    aa = xp.arcsin(xp.clip(R[..., 2, 1], -1.0, 1.0))
+    ie = xp.arctan2(-R[..., 2, 0], R[..., 2, 2])
+    return xp.stack([fe, aa, ie], -1)
 
 
 def _zyx(R):
-    fe = jnp.arctan2(R[..., 1, 0], R[..., 0, 0])
-    aa = jnp.arcsin(jnp.clip(-R[..., 2, 0], -1.0, 1.0))
-    ie = jnp.arctan2(R[..., 2, 1], R[..., 2, 2])
-    return jnp.stack([fe, aa, ie], -1)
+    xp = namespace(R)
+    fe = xp.arctan2(R[..., 1, 0], R[..., 0, 0])
+    aa = xp.arcsin(xp.clip(-R[..., 2, 0], -1.0, 1.0))
+    ie = xp.arctan2(R[..., 2, 1], R[..., 2, 2])
+    return xp.stack([fe, aa, ie], -1)
 
 
 def _decompose(d, e1, e2, e3):
-    E = jnp.stack([e1, e2, e3], -1)
+    E = namespace(d, e1, e2, e3).stack([e1, e2, e3], -1)
     return natural.solve3(E, d)
 
 
 def _unit(x):
-    return x / jnp.linalg.norm(x, axis=-1, keepdims=True)
+    return x / namespace(x).linalg.norm(x, axis=-1, keepdims=True)
 
 
 def _joint(q, proximal: int, distal: int, is_ankle: bool, foot_frame: bool):
+    xp = namespace(q)
     kind = "uw" if foot_frame else "uv"
     R, d = joint_matrix(q[..., proximal, :], q[..., distal, :], kind)
-    e1 = jnp.broadcast_to(jnp.array([0.0, 0.0, 1.0]), d.shape)
+    e1 = xp.broadcast_to(xp.asarray([0.0, 0.0, 1.0]), d.shape)
     if is_ankle:
         xd = R[..., :, 0]
-        e2, e3 = _unit(jnp.cross(e1, xd)), xd
+        e2, e3 = _unit(xp.cross(e1, xd)), xd
         ang = _zyx(R)
-        disp = _decompose(d, e1, e2, e3) * jnp.array([1.0, -1.0, 1.0])  # e2 points posterior
+        disp = _decompose(d, e1, e2, e3) * xp.asarray([1.0, -1.0, 1.0])  # e2 points posterior
         # neutral foot: its X axis (u) is superior, so the raw FE is 90 degrees; the raw
         # rotation about the floating (posterior) axis is eversion-positive
-        ang = (ang - jnp.array([jnp.pi / 2, 0.0, 0.0])) * jnp.array([1.0, -1.0, 1.0])
+        ang = (ang - xp.asarray([xp.pi / 2, 0.0, 0.0])) * xp.asarray([1.0, -1.0, 1.0])
     else:
         yd = R[..., :, 1]
-        e2, e3 = _unit(jnp.cross(yd, e1)), yd
+        e2, e3 = _unit(xp.cross(yd, e1)), yd
         ang = _zxy(R)
         disp = _decompose(d, e1, e2, e3)
-    return jnp.rad2deg(ang), 1e3 * disp
+    return xp.rad2deg(ang), 1e3 * disp
 
 
 @float64
@@ -138,11 +144,11 @@ def joint_angles_displacements(model: Model, joint, q: Float[Array, "*batch S 12
     module docstring; hip displacements are *not* made relative to their mean here."""
     j = model.joint(joint) if isinstance(joint, str) else joint
     a, d = _joint(q, j.proximal, j.distal, j.role == "ankle", model.kind_of(j.distal) == "foot")
-    sign_a = jnp.array([-1.0 if j.role == "knee" else 1.0, 1.0, 1.0])
-    sign_d = jnp.array([1.0, 1.0, 1.0])
+    sign_a = np.array([-1.0 if j.role == "knee" else 1.0, 1.0, 1.0])
+    sign_d = np.array([1.0, 1.0, 1.0])
     if model.side_of(j.distal) == "left":
-        sign_a = sign_a * jnp.array([1.0, -1.0, -1.0])
-        sign_d = sign_d * jnp.array([-1.0, 1.0, 1.0])
+        sign_a = sign_a * np.array([1.0, -1.0, -1.0])
+        sign_d = sign_d * np.array([-1.0, 1.0, 1.0])
     return a * sign_a, d * sign_d
 
 
@@ -153,14 +159,18 @@ def joint_kinematics(model: Model, q: Float[Array, "*batch S 12"]) -> JointKinem
     Returns a :class:`JointKinematics` with ``angles[name]`` ``[F, 3]`` degrees
     (FE, AA, IER) and ``displacements[name]`` ``[F, 3]`` mm (LM, AP, PD), for each
     of the model's joints ("ankle", "knee", "hip"). See the module docstring for the
-    sign conventions.
+    sign conventions. A concrete ``q`` gives numpy arrays (computed on the host, with no
+    program compiled); under ``jax.jit``, ``grad`` or ``vmap`` the result is traced.
     """
-    q = jnp.asarray(q, dtype=float)
+    q = q if isinstance(q, jax.core.Tracer) else np.asarray(q, dtype=float)
+    xp = namespace(q)
     angles, disps = {}, {}
     for j in model.joints:
         a, d = joint_angles_displacements(model, j, q)
         if j.role == "hip":
-            d = d - jnp.nanmean(d.reshape(-1, 3), axis=0)
+            with warnings.catch_warnings():  # numpy warns of a trial with no solved frame: NaN, as JAX gives
+                warnings.simplefilter("ignore", RuntimeWarning)
+                d = d - xp.nanmean(d.reshape(-1, 3), axis=0)
         angles[j.name] = a
         disps[j.name] = d
     return JointKinematics(angles=angles, displacements=disps)

@@ -12,12 +12,12 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 
-import jax.numpy as jnp
 import numpy as np
 
 from .._config import float64
 from .._errors import InputError
 from ..geometry import _natural as natural
+from ..geometry._namespace import host_float
 from ._mechanisms import mechanism_joint
 from ._model import FOOT, PELVIS, SHANK, THIGH, Model, hinge_joint, spherical_joint, universal_joint
 from ._presets import DEFAULT_PRESETS, PRESETS, REFERENCE_SHANK_LENGTH, MechanismPreset
@@ -73,7 +73,7 @@ def build_joints(joints, q_ref, hip_centre, side: str = "right", subtalar_axis=N
         scale: factor applied to P constants (default: shank length / 0.40 m).
     """
     kinds = parse_joint_model(joints)
-    q_ref = jnp.asarray(q_ref, dtype=float)
+    q_ref = host_float(q_ref)
     geometry = natural.geometry(q_ref)
     if scale is None:
         scale = float(geometry[0][SHANK]) / REFERENCE_SHANK_LENGTH

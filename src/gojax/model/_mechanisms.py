@@ -30,6 +30,7 @@ from .._config import float64
 from .._errors import InputError, UnknownNameError
 from ..geometry import _frames as frames
 from ..geometry import _natural as natural
+from ..geometry._namespace import host_float, namespace
 from ._model import FOOT, SHANK, THIGH, Model
 from ._presets import MechanismPreset, preset
 from ._primitives import Joint, Ligament, SphereOnPlane, Spherical
@@ -48,22 +49,22 @@ def _role_frame(model_or_geom, segment: int, role: str, is_foot: bool):
     L, a, b, g = model_or_geom
     kind = "uw" if is_foot else "uv"
     B = frames.b_matrix(L[segment], a[segment], b[segment], g[segment], kind)
-    shift = jnp.asarray(natural.DISTAL) if role == "proximal" else jnp.zeros(3)
+    shift = np.asarray(natural.DISTAL) if role == "proximal" else np.zeros(3)
     return B, shift
 
 
 def _to_buw_axes(x):
     # anatomical (X anterior, Y superior, Z lateral) -> foot Buw axes (X superior, Y posterior, Z lateral)
-    return jnp.stack([x[..., 1], -x[..., 0], x[..., 2]], -1)
+    return namespace(x).stack([x[..., 1], -x[..., 0], x[..., 2]], -1)
 
 
 def _from_buw_axes(p):
-    return jnp.stack([-p[..., 1], p[..., 0], p[..., 2]], -1)
+    return namespace(p).stack([-p[..., 1], p[..., 0], p[..., 2]], -1)
 
 
 def _point_to_natural(x_m, geom, segment, role, is_foot, direction=False):
     B, shift = _role_frame(geom, segment, role, is_foot)
-    x = jnp.asarray(x_m, dtype=float)
+    x = host_float(x_m)
     if is_foot:
         x = _to_buw_axes(x)
     n = natural.solve3(B, x)
@@ -72,7 +73,7 @@ def _point_to_natural(x_m, geom, segment, role, is_foot, direction=False):
 
 def _natural_to_point(n, geom, segment, role, is_foot, direction=False):
     B, shift = _role_frame(geom, segment, role, is_foot)
-    n = jnp.asarray(n, dtype=float)
+    n = host_float(n)
     x = B @ (n if direction else n - shift)
     return _from_buw_axes(x) if is_foot else x
 
@@ -96,14 +97,14 @@ def mechanism_joint(preset_: MechanismPreset | str, geometry, side: str = "right
         p = p.mirrored()
     p = p.scaled(scale)
     prox, dist, foot_is_distal = _segments(p.joint)
-    geom = tuple(jnp.asarray(x, dtype=float) for x in geometry)
+    geom = tuple(host_float(x) for x in geometry)
     role_seg = {"proximal": prox, "distal": dist}
     other = {"proximal": "distal", "distal": "proximal"}
 
     def conv(x_mm, role, direction=False):
         seg = role_seg[role]
         is_foot = foot_is_distal and role == "distal"
-        x = jnp.asarray(x_mm, dtype=float) * (1.0 if direction else 1e-3)
+        x = host_float(x_mm) * (1.0 if direction else 1e-3)
         return _point_to_natural(x, geom, seg, role, is_foot, direction)
 
     cons, names = [], []
@@ -139,7 +140,7 @@ def mechanism_joint(preset_: MechanismPreset | str, geometry, side: str = "right
 
 
 def _geom(model: Model):
-    return (model.length, model.alpha, model.beta, model.gamma)
+    return tuple(host_float(x) for x in (model.length, model.alpha, model.beta, model.gamma))
 
 
 def _p_joint(model: Model, joint: str) -> tuple[int, Joint]:
@@ -229,7 +230,7 @@ def with_mechanism_constants(model: Model, joint: str, **changes) -> Model:
             raise UnknownNameError(f"{joint} has no constant {key!r}; valid names: {valid}")
         c = cons[by_name[name]]
         attr, seg_attr, direction = _FIELDS[type(c)][what]
-        v = jnp.asarray(value, dtype=float)
+        v = host_float(value)
         if not isinstance(v, jax.core.Tracer):
             vv = np.asarray(v)
             if what in ("radius", "length") and not np.all(vv > 0):
@@ -246,10 +247,11 @@ def with_mechanism_constants(model: Model, joint: str, **changes) -> Model:
             seg = getattr(c, seg_attr)
             role = _role_of(j, seg)
             if direction:
-                v = v / jnp.linalg.norm(v)
+                v = v / namespace(v).linalg.norm(v)
             new = _point_to_natural(
                 v if direction else 1e-3 * v, geom, seg, role, foot_distal and role == "distal", direction
             )
+        new = new if isinstance(new, jax.core.Tracer) else jnp.asarray(new)  # a model holds JAX arrays
         c = eqx.tree_at(lambda x, attr=attr: getattr(x, attr), c, new)
         cons[by_name[name]] = c
     new_joint = eqx.tree_at(lambda x: x.constraints, j, tuple(cons))

@@ -20,6 +20,7 @@ from jaxtyping import Array, Float
 from .._config import float64
 from .._errors import InputError, UnknownNameError
 from ..geometry import _natural as natural
+from ..geometry._namespace import host_float, namespace
 from ._primitives import AxisAngle, Joint, Spherical
 
 __all__ = [
@@ -99,7 +100,7 @@ class Model(eqx.Module):
         ``geometry = (L [4] m, alpha [4], beta [4], gamma [4] rad)``, the markers (labels,
         segment indices, natural coordinates ``[M, 3]``; weights 1 by default) and the joints."""
         L, a, b, g = (jnp.asarray(x, dtype=float) for x in geometry)
-        w = jnp.ones(len(marker_labels)) if marker_weights is None else jnp.asarray(marker_weights, dtype=float)
+        w = jnp.asarray(np.ones(len(marker_labels)) if marker_weights is None else marker_weights, dtype=float)
         return cls(
             segment_names=SEGMENTS, length=L, alpha=a, beta=b, gamma=g,
             marker_labels=tuple(marker_labels), marker_segment=tuple(int(k) for k in marker_segment),
@@ -223,10 +224,10 @@ def spherical_joint(name: str, proximal: int, distal: int, q_ref, centre=None) -
     ``q_ref`` [S, 12] is a reference pose; the centre's natural coordinates in both
     segments are taken from it.
     """
-    q_ref = jnp.asarray(q_ref, dtype=float)
+    q_ref = host_float(q_ref)
     if centre is None:
         centre = q_ref[distal, 3:6]
-    c = jnp.asarray(centre, dtype=float)
+    c = host_float(centre)
     s = Spherical(
         proximal=proximal,
         distal=distal,
@@ -237,8 +238,9 @@ def spherical_joint(name: str, proximal: int, distal: int, q_ref, centre=None) -
 
 
 def _axis_angle(a: int, na, b: int, nb, q_ref) -> AxisAngle:
-    na, nb = jnp.asarray(na, dtype=float), jnp.asarray(nb, dtype=float)
-    value = jnp.dot(natural.direction(q_ref[a], na), natural.direction(q_ref[b], nb))
+    na, nb = host_float(na), host_float(nb)
+    da, db = natural.direction(q_ref[a], na), natural.direction(q_ref[b], nb)
+    value = namespace(da, db).sum(da * db, axis=-1)
     return AxisAngle(segment_a=a, segment_b=b, direction_a=na, direction_b=nb, value=value)
 
 
@@ -248,10 +250,10 @@ def universal_joint(name: str, proximal: int, distal: int, q_ref, distal_axis) -
     segment's ``w`` and ``distal_axis`` (a unit direction of the distal segment, given
     in the laboratory frame at ``q_ref``; the subtalar axis of the foot at the ankle).
     """
-    q_ref = jnp.asarray(q_ref, dtype=float)
+    q_ref = host_float(q_ref)
     s = spherical_joint(name, proximal, distal, q_ref).constraints[0]
-    axis = jnp.asarray(distal_axis, dtype=float)
-    n_axis = natural.direction_coordinates(q_ref[distal], axis / jnp.linalg.norm(axis))
+    axis = host_float(distal_axis)
+    n_axis = natural.direction_coordinates(q_ref[distal], axis / namespace(axis).linalg.norm(axis))
     aa = _axis_angle(proximal, (0.0, 0.0, 1.0), distal, n_axis, q_ref)
     return Joint(
         name=name, kind="U", proximal=proximal, distal=distal, constraints=(s, aa), names=("centre", "w_p.axis_d")
@@ -262,7 +264,7 @@ def universal_joint(name: str, proximal: int, distal: int, q_ref, distal_axis) -
 def hinge_joint(name: str, proximal: int, distal: int, q_ref) -> Joint:
     """A hinge about the proximal segment's ``w``: spherical plus constant
     ``w_p . v_d = L_d cos(theta1)`` and ``w_p . u_d = cos(theta2)``."""
-    q_ref = jnp.asarray(q_ref, dtype=float)
+    q_ref = host_float(q_ref)
     s = spherical_joint(name, proximal, distal, q_ref).constraints[0]
     a1 = _axis_angle(proximal, (0.0, 0.0, 1.0), distal, (0.0, 1.0, 0.0), q_ref)
     a2 = _axis_angle(proximal, (0.0, 0.0, 1.0), distal, (1.0, 0.0, 0.0), q_ref)

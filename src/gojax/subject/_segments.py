@@ -19,7 +19,6 @@ For a left limb every ``w`` still points to the right (medial minus lateral).
 
 from __future__ import annotations
 
-import jax.numpy as jnp
 import numpy as np
 
 from .._errors import SubjectError
@@ -101,10 +100,10 @@ def reshape_chain(q_mean, geom, hip_centre):
     gamma arrays [4]): each segment keeps its orthonormal frame, the pelvis its rD, the
     thigh starts at the hip centre and each distal segment starts where its proximal
     one ends, so that the knee and ankle centres are shared."""
-    q_mean = jnp.asarray(q_mean)
+    q_mean = np.asarray(q_mean, float)
     R, _ = segment_frame(q_mean, "uv")
-    B = b_matrix(*(jnp.asarray(g) for g in geom), "uv")
-    M = np.asarray(R @ B)  # columns u, v, w
+    B = b_matrix(*(np.asarray(g, float) for g in geom), "uv")
+    M = R @ B  # columns u, v, w
     out = np.zeros((4, 12))
 
     def put(s, rP):
@@ -125,10 +124,10 @@ def anatomical_frame(q_seg, is_foot: bool) -> np.ndarray:
     of its natural coordinates ``q_seg [12]``, or for the foot its ``Buw`` frame turned
     -90 degrees about Z."""
     if is_foot:
-        Rb, _ = segment_frame(jnp.asarray(q_seg), "uw")
-        return np.asarray(Rb) @ _BUW_TO_ANATOMICAL
-    R, _ = segment_frame(jnp.asarray(q_seg), "uv")
-    return np.asarray(R)
+        Rb, _ = segment_frame(np.asarray(q_seg, float), "uw")
+        return Rb @ _BUW_TO_ANATOMICAL
+    R, _ = segment_frame(np.asarray(q_seg, float), "uv")
+    return R
 
 
 def subtalar_axis(q_foot, side: str) -> np.ndarray:
@@ -139,11 +138,12 @@ def subtalar_axis(q_foot, side: str) -> np.ndarray:
 
 
 def local_positions(geom, seg_idx, coords):
-    """Markers' positions ``[M, 3]`` (m) from their segment's ``rP``, in its orthonormal ``uv`` frame, from their
-    natural coordinates ``coords [M, 3]``, segment indices ``seg_idx [M]`` and the segments'
-    geometry ``geom = (L, alpha, beta, gamma)``."""
-    B = b_matrix(*(jnp.asarray(g)[seg_idx] for g in geom), "uv")
-    return np.asarray(jnp.einsum("mij,mj->mi", B, jnp.asarray(coords)))
+    """Markers' positions ``[..., M, 3]`` (m) from their segment's ``rP``, in its orthonormal ``uv``
+    frame, from their natural coordinates ``coords [..., M, 3]`` (e.g. one row per static frame;
+    NaN stays NaN), segment indices ``seg_idx [M]`` and the segments' geometry
+    ``geom = (L, alpha, beta, gamma)``."""
+    B = b_matrix(*(np.asarray(g, float)[seg_idx] for g in geom), "uv")  # [M, 3, 3]
+    return np.einsum("mij,...mj->...mi", B, np.asarray(coords, float))
 
 
 def model_local_positions(model: Model):

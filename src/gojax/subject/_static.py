@@ -30,8 +30,6 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .._config import float64
@@ -219,8 +217,7 @@ def _marker_coordinates(static: Trial, resolved: ResolvedMarkerSet, wanted, fram
     seg_of = resolved.segment_of
     m_static = static.select(wanted)[frames]  # [F, M, 3]
     seg_idx = np.array([SEGMENT_INDEX[seg_of[lab]] for lab in wanted], int)
-    qm = jnp.asarray(q_frames[:, seg_idx])  # [F, M, 12]
-    coords_f = np.asarray(jax.vmap(jax.vmap(point_coordinates))(qm, jnp.asarray(m_static)))
+    coords_f = point_coordinates(np.asarray(q_frames[:, seg_idx], float), np.asarray(m_static, float))  # [F, M, 3]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         coords = np.nanmean(coords_f, axis=0)
@@ -231,8 +228,8 @@ def _marker_coordinates(static: Trial, resolved: ResolvedMarkerSet, wanted, fram
         wanted = [wanted[i] for i in keep_i]
         seg_idx, coords, coords_f = seg_idx[keep_i], coords[keep_i], coords_f[:, keep_i]
     # spread of each marker in its segment over the static (mm)
-    nan = np.full((len(seg_idx), 3), np.nan)
-    local_f = np.stack([local_positions(geom, seg_idx, c) if np.all(np.isfinite(c)) else nan for c in coords_f])
+    # positions in the segment frames, every static frame at once (NaN where a marker is missing)
+    local_f = local_positions(geom, seg_idx, coords_f)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         spread = np.sqrt(np.nanmean(np.sum((local_f - np.nanmean(local_f, 0)) ** 2, -1), 0))
@@ -347,7 +344,7 @@ def calibrate_static(
         hip, hip_method = hip_centre(hr if side == "right" else hl, functional, static, idx, notes)
     kjc, kaxis, knee_method = knee_centre_and_axis(lm, side, functional, static, idx, notes)
     q_frames = landmark_segments(lm, side, hip, kjc, kaxis, pw)  # [F, 4, 12]
-    geom_f = [np.asarray(g) for g in segment_geometry(jnp.asarray(q_frames))]
+    geom_f = list(segment_geometry(np.asarray(q_frames, float)))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         geom = [np.nanmean(g, axis=0) for g in geom_f]
@@ -367,7 +364,9 @@ def calibrate_static(
     wanted, seg_idx, coords, spread_mm = _marker_coordinates(static, resolved, wanted, idx, q_frames, geom, notes)
     virtual = virtual_points(static, resolved, wanted, idx) if lateral else ()
     subtalar = subtalar_axis(q_ref[FOOT], side) if kinds["ankle"] == "U" else None
-    joint_objs = build_joints(joints, jnp.asarray(q_ref), jnp.asarray(hip_ref), side=side, subtalar_axis=subtalar)
+    joint_objs = build_joints(
+        joints, np.asarray(q_ref, float), np.asarray(hip_ref, float), side=side, subtalar_axis=subtalar
+    )
     model = Model.lower_limb(
         geom, wanted, seg_idx, coords, joint_objs, side=side, marker_weights=_marker_weights(wanted, weights)
     )
