@@ -1,24 +1,55 @@
-"""JAX's persistent compilation cache, for gojax's compiled solvers.
+"""Compiled programs kept between calls and between processes.
 
-The first call of :func:`gojax.solve` for a model and a trial length traces and compiles
-the solver (several seconds on a CPU). JAX can keep the compiled programs on disk, so that
-a second process loads them instead (``benchmarks/bench_compile.py`` measures both).
-:func:`enable_compilation_cache` turns that on; ``GOJAX_CACHE_DIR=<folder>`` in the
-environment does the same when gojax is imported, and the ``gojax`` command line uses
-``~/.cache/gojax/jax`` unless ``GOJAX_CACHE_DIR`` says otherwise (empty: off).
+The first call of :func:`gojax.solve` for a model traces and compiles the solver (several
+seconds on a CPU). Two caches keep that work:
 
-Entries are keyed by the program, the JAX/XLA versions and flags, so a changed gojax or
-JAX writes new entries; the cache is capped at ``max_size_bytes``.
+- JAX's persistent compilation cache (:func:`enable_compilation_cache`): compiled XLA
+  executables on disk, keyed by the lowered program, so a later process skips the XLA
+  compilation but still traces and lowers the program (seconds for a parallel mechanism);
+- gojax's program cache (:func:`run_program`): traced programs, keyed by what determines
+  them (gojax's source, the JAX version and flags, the structure and static settings of
+  the model and solver, the shapes of the arrays), in memory and, when the persistent
+  cache is on, serialised by :mod:`jax.export` in its ``gojax-programs`` sub-folder, so that
+  a later process loads a program in milliseconds instead of tracing it (seconds), and
+  JAX's cache serves its compilation.
+
+``benchmarks/bench_compile.py`` and ``benchmarks/bench_process.py`` measure both.
+:func:`enable_compilation_cache` (or :func:`gojax.configure`) turns the disk caches on; the
+``gojax`` command line uses ``~/.cache/gojax/jax`` unless ``GOJAX_CACHE_DIR`` says otherwise
+(empty: off). A changed gojax or JAX writes new entries; the caches are capped in size.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import jax
 
-__all__ = ["enable_compilation_cache", "default_cache_dir", "memory_maps", "release_compiled_if_needed"]
+__all__ = [
+    "enable_compilation_cache",
+    "default_cache_dir",
+    "memory_maps",
+    "release_compiled_if_needed",
+    "run_program",
+    "program_folder",
+    "PROGRAMS_MAX_BYTES",
+    "PROGRAM_LOAD_EVENT",
+]
+
+#: The :mod:`jax.monitoring` event of a program loaded from disk (seconds), beside JAX's compile events.
+PROGRAM_LOAD_EVENT = "/gojax/program_load_duration"
+
+#: Size cap of the on-disk program cache (the oldest programs go first).
+PROGRAMS_MAX_BYTES = 1024**3
+_PROGRAMS: dict[str, Callable] = {}
 
 
 def default_cache_dir() -> Path:
@@ -75,5 +106,132 @@ def release_compiled_if_needed(fraction: float = 0.5) -> bool:
     if maps is None or maps[0] <= fraction * maps[1]:
         return False
     jax.clear_caches()
+    _PROGRAMS.clear()
     gc.collect()
     return True
+
+
+# --------------------------------------------------------------------------- the program cache
+
+
+@functools.cache
+def _source_digest() -> str:
+    """SHA-256 of gojax's own source files: a program traced from other code is never reused."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def program_folder() -> Path | None:
+    """The folder of serialised programs: ``gojax-programs`` inside JAX's persistent cache
+    folder, or None when that cache is off (programs are then kept in memory only)."""
+    base = jax.config.jax_compilation_cache_dir
+    if not base or "://" in str(base):
+        return None
+    return Path(base) / "gojax-programs"
+
+
+def _program_key(name: str, static, treedef, leaves) -> str:
+    from importlib.metadata import version
+
+    h = hashlib.sha256()
+    parts = [
+        name,
+        _source_digest(),
+        jax.__version__,
+        version("jaxlib"),
+        os.environ.get("XLA_FLAGS", ""),
+        str(bool(jax.config.jax_enable_x64)),
+        jax.default_backend(),
+        str(jax.devices()[0].device_kind),
+        str(jax.tree_util.tree_structure(static)),
+        repr(jax.tree_util.tree_leaves(static)),
+        str(treedef),
+        repr([(tuple(x.shape), str(x.dtype), bool(getattr(x, "weak_type", False))) for x in leaves]),
+    ]
+    for p in parts:
+        h.update(p.encode())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def _load(path: Path):
+    """The program stored at ``path`` (None when there is none, or it is damaged: then deleted)."""
+    from jax import export
+
+    try:
+        exported = export.deserialize(bytearray(path.read_bytes()))
+    except FileNotFoundError:
+        return None
+    except Exception as e:  # noqa: BLE001 - a damaged or foreign entry is replaced, never trusted
+        warnings.warn(
+            f"gojax: the cached program {path.name} could not be loaded ({e}); tracing it again", stacklevel=3
+        )
+        path.unlink(missing_ok=True)
+        return None
+    os.utime(path)  # recently used: pruned last
+    return jax.jit(exported.call)
+
+
+def _store(path: Path, exported) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(exported.serialize())
+        os.replace(tmp, path)  # atomic: another process reads the whole file or none
+    except Exception as e:  # noqa: BLE001 - a cache that cannot be written costs time, not results
+        print(f"gojax: could not store a compiled program in {path.parent} ({e})", file=sys.stderr)
+        return
+    _prune(path.parent, PROGRAMS_MAX_BYTES)
+
+
+def _prune(folder: Path, max_bytes: int) -> None:
+    files = sorted(folder.glob("*.bin"), key=lambda f: f.stat().st_mtime, reverse=True)
+    total = 0
+    for f in files:
+        total += f.stat().st_size
+        if total > max_bytes:
+            f.unlink(missing_ok=True)
+
+
+def run_program(name: str, fn: Callable, static, dynamic) -> tuple:
+    """``fn(static, dynamic)``, traced once per key and kept (see the module docstring).
+
+    ``static`` holds everything that is not an array (settings, a model's structure:
+    :func:`equinox.partition`'s second part); it must be hashable by its pytree structure
+    and the ``repr`` of its leaves, which determine the program. ``dynamic`` is a pytree of
+    arrays, the program's inputs. ``fn`` returns a flat tuple of arrays. One device only:
+    a sharded call goes through :func:`jax.jit` itself.
+
+    With the persistent cache on, the traced program is stored by :mod:`jax.export` (its
+    StableHLO, a few hundred kB), and a later process loads it instead of tracing it; the
+    XLA compilation of it is then served by JAX's persistent cache. (Serialising the
+    compiled executable itself is not reliable on the CPU: one that JAX had loaded from its
+    own cache serialises without some of its functions.)
+    """
+    leaves, treedef = jax.tree_util.tree_flatten(dynamic)
+    key = _program_key(name, static, treedef, leaves)
+    program = _PROGRAMS.get(key)
+    if program is None:
+        flat = jax.jit(lambda *xs: tuple(fn(static, jax.tree_util.tree_unflatten(treedef, xs))))
+        folder = program_folder()
+        if folder is None:
+            program = flat
+        else:
+            from jax import export
+
+            path = folder / f"{name}-{key[:40]}.bin"
+            t0 = time.perf_counter()
+            program = _load(path)
+            if program is not None:
+                jax.monitoring.record_event_duration_secs(PROGRAM_LOAD_EVENT, time.perf_counter() - t0)
+            else:
+                exported = export.export(flat)(*leaves)
+                _store(path, exported)
+                program = jax.jit(exported.call)  # the program later processes load: one XLA compilation
+        _PROGRAMS[key] = program
+    return program(*leaves)

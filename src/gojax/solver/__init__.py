@@ -9,7 +9,14 @@ KKT-Newton and augmented-Lagrangian methods, the one
 implicit-differentiation rule, the one padding rule, and JAX's persistent compilation cache.
 """
 
-from .._cache import default_cache_dir, enable_compilation_cache, memory_maps, release_compiled_if_needed
+from .._cache import (
+    default_cache_dir,
+    enable_compilation_cache,
+    memory_maps,
+    program_folder,
+    release_compiled_if_needed,
+    run_program,
+)
 from ._core import solve_arrays, take_where
 from ._implicit import implicit_solution
 from ._initial import MIN_MARKERS, initial_guess, initial_pose, kabsch_rotation
@@ -33,6 +40,7 @@ __all__ = [
     "batched", "padded_model", "pad_markers", "frame_sharding", "MarkerMoments", "marker_moments",
     "MIN_MARKERS", "initial_guess", "initial_pose", "kabsch_rotation", "solve_sqp", "project_to_rigid",
     "full_multipliers", "joint_jacobian", "joint_groups", "group_jacobians", "marker_gradient_hessian",
-    # the compilation cache and the memory-map guard
-    "enable_compilation_cache", "default_cache_dir", "memory_maps", "release_compiled_if_needed",
+    # the compilation and program caches and the memory-map guard
+    "enable_compilation_cache", "default_cache_dir", "run_program", "program_folder", "memory_maps",
+    "release_compiled_if_needed",
 ]  # fmt: skip

@@ -34,6 +34,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float
 
+from .._cache import PROGRAM_LOAD_EVENT, run_program
 from .._config import float64
 from .._errors import InputError
 from ..model._model import Model
@@ -49,6 +50,7 @@ __all__ = ["solve", "frame_sharding", "FALLBACK_CHUNK"]
 FALLBACK_CHUNK = 16
 
 _COMPILE_EVENTS = (
+    PROGRAM_LOAD_EVENT,
     "/jax/core/compile/jaxpr_trace_duration",
     "/jax/core/compile/jaxpr_to_mlir_module_duration",
     "/jax/core/compile/backend_compile_duration",
@@ -81,6 +83,26 @@ def _traced(*trees) -> bool:
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(trees))
 
 
+_SOLUTION_ARRAYS = tuple(f.name for f in dataclasses.fields(Solution) if f.name != "timing")
+
+
+def _solve_program(static, dynamic) -> tuple:
+    (model_static, solver), (model_arrays, markers, q_init) = static, dynamic
+    sol = solve_arrays(eqx.combine(model_arrays, model_static), solver, markers, q_init)
+    return tuple(getattr(sol, f) for f in _SOLUTION_ARRAYS)
+
+
+def _solve_chunk(model: Model, solver: Solver, markers, q_init, sharding) -> Solution:
+    """:func:`solve_arrays` on concrete arrays; on one device, by a program of the program
+    cache (:func:`gojax.solver.run_program`: no tracing when it was compiled before, in this
+    process or, with the persistent cache on, in an earlier one)."""
+    if sharding is not None:
+        return solve_arrays(model, solver, jax.device_put(jnp.asarray(markers), sharding), q_init)
+    arrays, static = eqx.partition(model, eqx.is_array)
+    out = run_program("solve", _solve_program, (static, solver), (arrays, markers, q_init))
+    return Solution(**dict(zip(_SOLUTION_ARRAYS, out)))
+
+
 def _concrete(model: Model, solver: Solver, markers: np.ndarray, q_init, sharding, chunk: int) -> tuple[Solution, int]:
     """The solve of concrete (padded) arrays, ``chunk`` frames per call of one compiled
     program (``markers`` has a multiple of ``chunk`` frames), then the fallback methods on
@@ -89,9 +111,8 @@ def _concrete(model: Model, solver: Solver, markers: np.ndarray, q_init, shardin
     main = dataclasses.replace(solver, fallback=())
     parts = []
     for a in range(0, markers.shape[0], chunk):  # dispatched asynchronously, one after the other
-        m = jnp.asarray(markers[a : a + chunk])
-        m = jax.device_put(m, sharding) if sharding is not None else m
-        parts.append(solve_arrays(model, main, m, None if q_init is None else q_init[a : a + chunk]))
+        q = None if q_init is None else q_init[a : a + chunk]
+        parts.append(_solve_chunk(model, main, markers[a : a + chunk], q, sharding))
     return _fallback(model, solver, _join(parts, sharding is None), markers, q_init)
 
 
@@ -116,7 +137,7 @@ def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init)
     parts = []
     for a in range(0, pad.size, FALLBACK_CHUNK):
         rows = pad[a : a + FALLBACK_CHUNK]
-        parts.append(solve_arrays(model, rest, jnp.asarray(markers[rows]), None if q_init is None else q_init[rows]))
+        parts.append(_solve_chunk(model, rest, markers[rows], None if q_init is None else q_init[rows], None))
     host = isinstance(sol.q, np.ndarray)
     slow = _join(parts, host)
     k, idx = need.size, need if host else jnp.asarray(need)
