@@ -150,3 +150,28 @@ def test_importing_gojax_changes_nothing_global():
     }
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
+
+
+def test_top_level_names_are_imported_on_first_use():
+    """``import gojax`` imports no JAX (the command's help answers at once), and every name of
+    ``gojax.__all__`` resolves, each lazy one to the object its sub-package exports."""
+    import subprocess
+    import sys
+
+    code = "import sys, gojax; print('jax' in sys.modules, 'numpy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.split() == ["False", "False"], out.stderr[-2000:]
+    import importlib
+
+    import gojax as gj
+
+    for name in gj.__all__:
+        assert getattr(gj, name) is not None, name
+    for package, names in gj._EXPORTS.items():
+        pkg = importlib.import_module(f"gojax.{package}")
+        for name in names:
+            assert name in pkg.__all__, (package, name)
+            assert getattr(gj, name) is getattr(pkg, name), name
+    assert set(gj._LAZY) | set(gj._SUBPACKAGES) <= set(gj.__all__) | {"__version__"}
+    with pytest.raises(AttributeError):
+        gj.no_such_name  # noqa: B018

@@ -19,9 +19,18 @@ The sub-packages are the layers of the design, each importing only those above i
 Importing gojax changes nothing global: every public computation runs in float64 by
 itself, and :func:`configure` is the explicit call for process-wide settings (float64
 as JAX's default, the persistent compilation cache).
+
+Importing gojax is cheap (no JAX): each sub-package, and each name below that comes from
+one, is imported on first use (``gojax.solve``, ``from gojax import Model``), so that the
+``gojax`` command's help and errors do not wait for JAX.
 """
 
-from . import _config, cli, data, fitting, geometry, kinematics, model, solver, study, subject
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+from . import _config
 from ._config import configure
 from ._errors import (
     CommandLineError,
@@ -33,83 +42,183 @@ from ._errors import (
     TrialFileError,
     UnknownNameError,
 )
-from .data import (
-    ForcePlate,
-    SubjectMeasurements,
-    Trial,
-    detect_axes,
-    detect_heel_strikes,
-    load_force_plates,
-    load_trial,
-    read_measurements,
-    to_standard_frame,
-    write_trial_outputs,
-)
-from .fitting import FitHistory, Identifiability, PathTarget, fit_mechanism, fit_mechanism_files, passive_path
-from .kinematics import JointKinematics, MechanismPath, joint_kinematics, mechanism_path
-from .model import (
-    FOOT,
-    JOINT_MODELS,
-    PELVIS,
-    PRESETS,
-    SEGMENTS,
-    SHANK,
-    THIGH,
-    AxisAngle,
-    Joint,
-    JointConstraint,
-    Ligament,
-    MechanismPreset,
-    Model,
-    SphereOnPlane,
-    SphereOnSphere,
-    Spherical,
-    build_joints,
-    constraints,
-    hinge_joint,
-    marker_residuals,
-    mechanism_constants,
-    model_markers,
-    parse_joint_model,
-    preset,
-    spherical_joint,
-    universal_joint,
-    with_mechanism_constants,
-)
-from .solver import (
-    RESULT_NAMES,
-    AugmentedLagrangian,
-    KKTNewton,
-    MissingMarkersWarning,
-    Padding,
-    RigidSQP,
-    Solution,
-    Solver,
-    Timing,
-    enable_compilation_cache,
-    solve,
-)
-from .study import compare_vendor_angles, read_vendor_angles, synthetic
-from .subject import (
-    MARKERSETS,
-    Calibration,
-    FitCheck,
-    FunctionalAxis,
-    FunctionalCentre,
-    MarkerSet,
-    build_model,
-    calibrate_static,
-    check_fit,
-    check_trial,
-    detect_markerset,
-    load_markerset,
-    load_standard,
-    sara_axis,
-    score_centre,
-    select_markers,
-)
 
-__version__ = _config.version()
+if TYPE_CHECKING:  # for type checkers and IDEs: the names that __getattr__ imports on first use
+    from . import cli, data, fitting, geometry, kinematics, model, solver, study, subject
+    from .data import (
+        ForcePlate,
+        SubjectMeasurements,
+        Trial,
+        detect_axes,
+        detect_heel_strikes,
+        load_force_plates,
+        load_trial,
+        read_measurements,
+        to_standard_frame,
+        write_trial_outputs,
+    )
+    from .fitting import FitHistory, Identifiability, PathTarget, fit_mechanism, fit_mechanism_files, passive_path
+    from .kinematics import JointKinematics, MechanismPath, joint_kinematics, mechanism_path
+    from .model import (
+        FOOT,
+        JOINT_MODELS,
+        PELVIS,
+        PRESETS,
+        SEGMENTS,
+        SHANK,
+        THIGH,
+        AxisAngle,
+        Joint,
+        JointConstraint,
+        Ligament,
+        MechanismPreset,
+        Model,
+        SphereOnPlane,
+        SphereOnSphere,
+        Spherical,
+        build_joints,
+        constraints,
+        hinge_joint,
+        marker_residuals,
+        mechanism_constants,
+        model_markers,
+        parse_joint_model,
+        preset,
+        spherical_joint,
+        universal_joint,
+        with_mechanism_constants,
+    )
+    from .solver import (
+        RESULT_NAMES,
+        AugmentedLagrangian,
+        KKTNewton,
+        MissingMarkersWarning,
+        Padding,
+        RigidSQP,
+        Solution,
+        Solver,
+        Timing,
+        enable_compilation_cache,
+        solve,
+    )
+    from .study import compare_vendor_angles, read_vendor_angles, synthetic
+    from .subject import (
+        MARKERSETS,
+        Calibration,
+        FitCheck,
+        FunctionalAxis,
+        FunctionalCentre,
+        MarkerSet,
+        build_model,
+        calibrate_static,
+        check_fit,
+        check_trial,
+        detect_markerset,
+        load_markerset,
+        load_standard,
+        sara_axis,
+        score_centre,
+        select_markers,
+    )
+
+#: The layers, imported on first use as attributes (``gojax.solver``).
+_SUBPACKAGES = ("geometry", "model", "solver", "kinematics", "data", "subject", "fitting", "study", "cli")
+
+#: sub-package -> the public names it gives the top level, imported on first use.
+_EXPORTS = {
+    "model": (
+        "FOOT",
+        "JOINT_MODELS",
+        "PELVIS",
+        "PRESETS",
+        "SEGMENTS",
+        "SHANK",
+        "THIGH",
+        "AxisAngle",
+        "Joint",
+        "JointConstraint",
+        "Ligament",
+        "MechanismPreset",
+        "Model",
+        "SphereOnPlane",
+        "SphereOnSphere",
+        "Spherical",
+        "build_joints",
+        "constraints",
+        "hinge_joint",
+        "marker_residuals",
+        "mechanism_constants",
+        "model_markers",
+        "parse_joint_model",
+        "preset",
+        "spherical_joint",
+        "universal_joint",
+        "with_mechanism_constants",
+    ),
+    "solver": (
+        "RESULT_NAMES",
+        "AugmentedLagrangian",
+        "KKTNewton",
+        "MissingMarkersWarning",
+        "Padding",
+        "RigidSQP",
+        "Solution",
+        "Solver",
+        "Timing",
+        "enable_compilation_cache",
+        "solve",
+    ),
+    "kinematics": (
+        "JointKinematics",
+        "MechanismPath",
+        "joint_kinematics",
+        "mechanism_path",
+    ),
+    "data": (
+        "ForcePlate",
+        "SubjectMeasurements",
+        "Trial",
+        "detect_axes",
+        "detect_heel_strikes",
+        "load_force_plates",
+        "load_trial",
+        "read_measurements",
+        "to_standard_frame",
+        "write_trial_outputs",
+    ),
+    "subject": (
+        "MARKERSETS",
+        "Calibration",
+        "FitCheck",
+        "FunctionalAxis",
+        "FunctionalCentre",
+        "MarkerSet",
+        "build_model",
+        "calibrate_static",
+        "check_fit",
+        "check_trial",
+        "detect_markerset",
+        "load_markerset",
+        "load_standard",
+        "sara_axis",
+        "score_centre",
+        "select_markers",
+    ),
+    "fitting": (
+        "FitHistory",
+        "Identifiability",
+        "PathTarget",
+        "fit_mechanism",
+        "fit_mechanism_files",
+        "passive_path",
+    ),
+    "study": (
+        "compare_vendor_angles",
+        "read_vendor_angles",
+        "synthetic",
+    ),
+}
+_LAZY = {name: package for package, names in _EXPORTS.items() for name in names}
 
 __all__ = [
     # layers
@@ -216,3 +325,21 @@ __all__ = [
     "PathTarget",
     "passive_path",
 ]
+
+
+def __getattr__(name: str):
+    """Import a sub-package or one of its public names on first use (PEP 562), and keep it."""
+    if name in _SUBPACKAGES:
+        value = importlib.import_module(f"{__name__}.{name}")
+    elif name in _LAZY:
+        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    elif name == "__version__":
+        value = _config.version()
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__) | {"__version__"})

@@ -1,20 +1,31 @@
-"""The ``gojax`` command: ``demo``, ``solve``, ``compare``, ``fit`` and ``markers``, one module each."""
+"""The ``gojax`` command: ``demo``, ``solve``, ``compare``, ``fit`` and ``markers``, one module each.
+
+Building the parser imports no sub-command (nor JAX): each sub-command's module is imported
+when it runs, so that ``--help`` and usage errors answer at once."""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import sys
 
 from .._errors import Error
-from ._fit import fit
-from ._markers import markers
-from ._outcome import EXIT_STATUS_HELP
-from ._solve import solve
-from ._study import compare, demo
+from ._exit import EXIT_STATUS_HELP
 from ._subject import add_subject_options
 
 __all__ = ["main", "console_main", "build_parser"]
+
+
+def _command(module: str, name: str):
+    """The sub-command ``name`` of ``gojax.cli.<module>``, imported when called with the parsed arguments."""
+
+    def run(args):
+        return getattr(importlib.import_module(f"{__package__}.{module}"), name)(args)
+
+    run.__name__ = run.__qualname__ = name
+    run.__doc__ = f"``gojax {name}``: {__package__}.{module}.{name}, imported on call."
+    return run
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -26,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--noise", type=float, default=1.0, help="marker noise, mm")
     d.add_argument("--sta", type=float, default=10.0, help="soft-tissue artefact amplitude, mm")
     d.add_argument("--true-model", default="PPS", help="the joint model that generates the true motion")
-    d.set_defaults(func=demo)
+    d.set_defaults(func=_command("_study", "demo"))
     c = sub.add_parser("compare", help="the seed paper's study: Tables 1-2 and Figures 1-3 on your trials")
     c.add_argument("static")
     c.add_argument("trials", nargs="+")
@@ -34,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default="gojax-compare")
     c.add_argument("--models", default="all", help="comma-separated joint models (default: the seven)")
     c.add_argument("--markerset", default=None, help="built-in marker set name or a TOML/JSON mapping file")
-    c.set_defaults(func=compare)
+    c.set_defaults(func=_command("_study", "compare"))
     k = sub.add_parser(
         "fit", aliases=["calibrate"], help="fit parallel-mechanism constants to trials by gradient through the solver"
     )
@@ -47,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--regularisation", type=float, default=1.0)
     k.add_argument("--markerset", default=None)
     k.add_argument("--out", default="gojax-fit")
-    k.set_defaults(func=fit)
+    k.set_defaults(func=_command("_fit", "fit"))
     s = sub.add_parser(
         "solve",
         help="calibrate on a static trial and solve C3D/TRC trials; writes angles, displacements, q, .mot, figure",
@@ -80,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-plot", action="store_true", help="do not draw angles.png")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     add_subject_options(s)
-    s.set_defaults(func=solve)
+    s.set_defaults(func=_command("_solve", "solve"))
     mk = sub.add_parser(
         "markers",
         help="how gojax reads a trial's labels: protocol, role of every label, what each joint model lacks",
@@ -93,14 +104,17 @@ def build_parser() -> argparse.ArgumentParser:
     mk.add_argument("--write", default=None, metavar="FILE.toml", help="write the marker set as an editable TOML file")
     mk.add_argument("--markerset", default=None, help="check this marker set (built-in name or TOML/JSON file) instead")
     mk.add_argument("--units", default=None, help="the file's length units, when it does not say (mm, cm, m)")
-    mk.set_defaults(func=markers)
+    mk.set_defaults(func=_command("_markers", "markers"))
     return p
 
 
 def console_main() -> int:
     """The ``gojax`` command: :func:`main` with JAX's persistent compilation cache on
     (each command is a fresh process; it reuses the solvers earlier runs compiled) in
-    :func:`gojax.solver.default_cache_dir`, unless ``GOJAX_CACHE_DIR`` is set empty."""
+    :func:`gojax.solver.default_cache_dir`, unless ``GOJAX_CACHE_DIR`` is set empty.
+
+    The arguments are parsed first: ``--help`` and usage errors exit before JAX is imported."""
+    args = build_parser().parse_args()
     from .._config import configure
 
     cache = os.environ.get("GOJAX_CACHE_DIR", None) != ""
@@ -109,12 +123,16 @@ def console_main() -> int:
     except OSError as e:  # an unwritable home: run without the cache
         configure(x64=True, cache=False)
         print(f"gojax: compilation cache off ({e})", file=sys.stderr)
-    return main()
+    return _run(args)
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run the ``gojax`` command on ``argv`` (default: ``sys.argv[1:]``) in this process's JAX
+    settings; returns the exit status (errors of the input: 2, with the message on stderr)."""
+    return _run(build_parser().parse_args(argv))
+
+
+def _run(args) -> int:
     try:
         return args.func(args)
     except (Error, FileNotFoundError, KeyError, ValueError) as e:

@@ -171,53 +171,80 @@ def _tables(kin, ok):
     return angles, disps
 
 
+#: The titles of the nine panels of :func:`plot_angles`, per joint: FE, AA, IER.
+_PANEL_NAMES = {
+    "hip": ("flexion (+) / extension", "adduction (+) / abduction", "internal (+) / external rotation"),
+    "knee": ("flexion (+) / extension", "adduction (+) / abduction", "internal (+) / external rotation"),
+    "ankle": ("dorsiflexion (+) / plantarflexion", "inversion (+) / eversion", "internal (+) / external rotation"),
+}
+
+
+def _missing_spans(t, missing) -> list:
+    """``[(x0, x1), ...]``: the time spans (s) of the runs of ``missing`` frames, each from halfway
+    to the previous frame to halfway to the next one (the trial's ends for runs at its ends)."""
+    n = len(t)
+    spans = []
+    for a, b in _ranges(np.flatnonzero(missing)):
+        x0 = 0.5 * (t[a - 1] + t[a]) if a > 0 else t[a]
+        x1 = 0.5 * (t[b] + t[b + 1]) if b < n - 1 else t[b]
+        spans.append((float(x0), float(x1)))
+    return spans
+
+
 def plot_angles(path, time, angles: dict, title: str = "", label: str = "gojax") -> Path:
-    """A 3x3 figure of the joint angles (rows hip, knee, ankle; columns FE, AA, IER), PNG."""
-    import matplotlib
+    """A 3x3 figure of the joint angles (rows hip, knee, ankle; columns FE, AA, IER), PNG.
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    ``time`` in s, ``angles`` maps ``hip_FE`` ... ``ankle_IER`` to degrees (NaN where not
+    solved: grey bands). An angle that varies by less than 2 deg (locked by the joint model) is
+    drawn flat on a 4 deg range. Drawn on matplotlib's Agg canvas without pyplot: no backend
+    or global matplotlib state is changed."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import PolyCollection
+    from matplotlib.figure import Figure
 
-    names = {
-        "hip": ("flexion (+) / extension", "adduction (+) / abduction", "internal (+) / external rotation"),
-        "knee": ("flexion (+) / extension", "adduction (+) / abduction", "internal (+) / external rotation"),
-        "ankle": ("dorsiflexion (+) / plantarflexion", "inversion (+) / eversion", "internal (+) / external rotation"),
-    }
-    fig, axes = plt.subplots(3, 3, figsize=(13, 9), sharex=True, constrained_layout=True)
+    fig = Figure(figsize=(13, 9))
+    FigureCanvasAgg(fig)
+    # fixed margins: constrained_layout draws the figure several times over
+    fig.subplots_adjust(left=0.055, right=0.99, bottom=0.06, top=0.93 if title else 0.96, wspace=0.2, hspace=0.22)
+    axes = fig.subplots(3, 3, sharex=True)
     t = np.asarray(time, float)
     for r, j in enumerate(("hip", "knee", "ankle")):
         for c, a in enumerate(("FE", "AA", "IER")):
             ax = axes[r, c]
-            y = angles[f"{j}_{a}"]
-            ax.plot(t, y, lw=1.5, label=label)
-            missing = ~np.isfinite(y)
-            if missing.any() and np.isfinite(y).any():
-                ax.fill_between(
-                    t,
-                    0,
-                    1,
-                    where=missing,
-                    transform=ax.get_xaxis_transform(),
-                    color="0.85",
-                    label="not solved",
-                    step="mid",
+            y = np.asarray(angles[f"{j}_{a}"], float)
+            # snap=False: a flat line is not rounded to whole pixels, where rounding noise would make it jump
+            ax.plot(t, y, lw=1.5, label=label, snap=False)
+            finite = np.isfinite(y)
+            if finite.any() and not finite.all():  # one artist per panel for every unsolved run
+                bands = [[(x0, 0.0), (x0, 1.0), (x1, 1.0), (x1, 0.0)] for x0, x1 in _missing_spans(t, ~finite)]
+                ax.add_collection(
+                    PolyCollection(
+                        bands,
+                        transform=ax.get_xaxis_transform(),
+                        facecolors="0.85",
+                        edgecolors="none",
+                        label="not solved",
+                    ),
+                    autolim=False,
                 )
             ax.ticklabel_format(axis="y", useOffset=False)
-            fin = y[np.isfinite(y)]
+            fin = y[finite]
             if fin.size and np.ptp(fin) < 2.0:  # a locked angle: show it flat, not its rounding noise
                 mid = 0.5 * (fin.max() + fin.min())
                 ax.set_ylim(mid - 2.0, mid + 2.0)
-            ax.set_title(f"{j} {names[j][c]}", fontsize=9)
+            ax.set_title(f"{j} {_PANEL_NAMES[j][c]}", fontsize=9, y=1.0)  # y: no search for a free place
             ax.set_ylabel("angle (deg)")
             ax.grid(alpha=0.3)
             if r == 2:
                 ax.set_xlabel("time (s)")
             if r == 0 and c == 0:
                 ax.legend(fontsize=8, loc="best")
+    if t.size > 1:  # the whole trial, unsolved ends included (the bands do not widen the limits)
+        lo, hi = float(np.min(t)), float(np.max(t))
+        axes[0, 0].set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
     if title:
         fig.suptitle(title)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.savefig(path, dpi=100)  # 1300 x 900 pixels
     return Path(path)
 
 
