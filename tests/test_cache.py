@@ -1,4 +1,8 @@
-"""The guard against the kernel's memory-map limit (gojax.solver.release_compiled_if_needed)."""
+"""Compiled programs: the guard against the kernel's memory-map limit
+(gojax.solver.release_compiled_if_needed), the program cache and its warm-up (``gojax warmup``)."""
+
+import sys
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -69,3 +73,61 @@ def test_program_cache_serves_later_processes_and_replaces_bad_entries(tmp_path)
     assert "could not be loaded" in err5, err5[-2000:]
     np.testing.assert_array_equal(q5, q1)
     assert path.stat().st_size > 1000  # stored again, whole
+
+
+_WARM_THEN_SOLVE = """
+import sys, numpy as np, gojax as gj
+gj.configure(cache=sys.argv[1])
+from gojax.study.synthetic import subject_model
+if sys.argv[2] == "warm":
+    print(gj.solver.warm_up(subject_model("SSS", "right")))
+else:
+    model, trial, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=40, noise_mm=2.0, sta_mm=10.0)
+    solver = gj.Solver(method=gj.RigidSQP(max_steps=2)) if sys.argv[2] == "hard" else gj.Solver()
+    sol = gj.solve(model, trial, solver)
+    assert bool(np.all(sol.converged)), sol.report()
+    print("fallback_frames", sol.timing.fallback_frames)
+"""
+
+
+def test_warm_up_compiles_the_programs_that_solve_then_loads(tmp_path):
+    """``gojax warmup``'s function stores the main and the fallback program of a joint model; a
+    later process's ``gj.solve`` of another trial of that joint model finds both (no new entry), the
+    fallback one (LAPACK factorisations inside) included when frames need it."""
+    import subprocess
+    import sys
+
+    cache = tmp_path / "cache"
+
+    def run(mode):
+        out = subprocess.run(
+            [sys.executable, "-c", _WARM_THEN_SOLVE, str(cache), mode], capture_output=True, text=True, timeout=900
+        )
+        assert out.returncode == 0, out.stderr[-3000:]
+        return out.stdout, sorted(p.name for p in (cache / "gojax-programs").glob("*.bin"))
+
+    _, warmed = run("warm")
+    assert len(warmed) == 2
+    _, after = run("plain")
+    assert after == warmed  # the main program was the warmed one
+    out, after_hard = run("hard")  # two steps only: most frames go to the fallback
+    assert int(out.split("fallback_frames")[1]) > 0
+    assert len(after_hard) == 3 and set(warmed) <= set(after_hard)  # a new main program; the fallback one reused
+
+
+def test_warmup_command_refuses_what_it_cannot_do(tmp_path):
+    """``gojax warmup`` with the cache off says so and exits 2; an unknown model names the valid ones."""
+    import os
+    import subprocess
+
+    gojax = Path(sys.executable).with_name("gojax")
+    off = subprocess.run(
+        [str(gojax), "warmup", "--models", "SSS"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "GOJAX_CACHE_DIR": ""},
+    )
+    assert off.returncode == 2 and "cache is off" in off.stderr
+    env = {**os.environ, "GOJAX_CACHE_DIR": str(tmp_path / "c")}
+    bad = subprocess.run([str(gojax), "warmup", "--models", "SSX"], capture_output=True, text=True, env=env)
+    assert bad.returncode == 2 and "SSX" in bad.stderr and "PPS" in bad.stderr

@@ -230,7 +230,10 @@ def run_program(name: str, fn: Callable, static, dynamic) -> tuple:
             if program is not None:
                 jax.monitoring.record_event_duration_secs(PROGRAM_LOAD_EVENT, time.perf_counter() - t0)
             else:
-                exported = export.export(flat)(*leaves)
+                # LAPACK calls (the fallback methods' factorisations) have no cross-version
+                # guarantee; the key holds the exact jaxlib version, so none is needed here
+                everything = [export.DisabledSafetyCheck.custom_call("ALL")]
+                exported = export.export(flat, disabled_checks=everything)(*leaves)
                 _store(path, exported)
                 program = jax.jit(exported.call)  # the program later processes load: one XLA compilation
         _PROGRAMS[key] = program

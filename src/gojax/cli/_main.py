@@ -1,4 +1,4 @@
-"""The ``gojax`` command: ``demo``, ``solve``, ``compare``, ``fit`` and ``markers``, one module each.
+"""The ``gojax`` command: ``demo``, ``solve``, ``compare``, ``fit``, ``markers`` and ``warmup``, one module each.
 
 Building the parser imports no sub-command (nor JAX): each sub-command's module is imported
 when it runs, so that ``--help`` and usage errors answer at once."""
@@ -105,6 +105,22 @@ def build_parser() -> argparse.ArgumentParser:
     mk.add_argument("--markerset", default=None, help="check this marker set (built-in name or TOML/JSON file) instead")
     mk.add_argument("--units", default=None, help="the file's length units, when it does not say (mm, cm, m)")
     mk.set_defaults(func=_command("_markers", "markers"))
+    w = sub.add_parser(
+        "warmup",
+        help="compile once the programs gojax solve runs for each joint model (later commands load them)",
+        description="Trace and compile the solver programs of the joint models, for the right and left limbs, "
+        "and keep them in the compilation cache (GOJAX_CACHE_DIR, default ~/.cache/gojax/jax): the first "
+        "gojax solve of each model then loads its program in about a second instead of compiling it. "
+        "Any subject, marker set (up to 8 markers per segment) and trial length shares them.",
+    )
+    w.add_argument("--models", default="all", help="comma-separated joint models (default: the seven)")
+    w.add_argument("--side", default="both", choices=("right", "left", "both"))
+    w.add_argument(
+        "--no-fallback",
+        action="store_true",
+        help="skip the fallback methods' programs (compiled later only if a trial has a frame that needs them)",
+    )
+    w.set_defaults(func=_command("_warmup", "warmup"))
     return p
 
 

@@ -27,12 +27,12 @@ from ._newton import al_frame, batched, kkt_frame, kkt_residual
 from ._padding import pad_markers, padded_model
 from ._results import IMPLAUSIBLE, NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import BATCHINGS, AugmentedLagrangian, KKTNewton, Padding, RigidSQP, Solver
-from ._solve import frame_sharding, solve
+from ._solve import frame_sharding, solve, warm_up
 from ._sqp import full_multipliers, marker_gradient_hessian, project_to_rigid, solve_sqp
 
 __all__ = [
     # the entry point, its settings and results
-    "solve", "Solver", "RigidSQP", "KKTNewton", "AugmentedLagrangian", "Padding", "BATCHINGS",
+    "solve", "warm_up", "Solver", "RigidSQP", "KKTNewton", "AugmentedLagrangian", "Padding", "BATCHINGS",
     "Solution", "Timing", "RESULT_NAMES", "SUCCESS", "NOT_CONVERGED", "NONFINITE", "IMPLAUSIBLE", "TOO_FEW_MARKERS",
     "MissingMarkersWarning",
     # the pieces below it

@@ -44,7 +44,7 @@ from ._padding import pad_markers, padded_model
 from ._results import SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import Solver
 
-__all__ = ["solve", "frame_sharding", "FALLBACK_CHUNK"]
+__all__ = ["solve", "warm_up", "frame_sharding", "FALLBACK_CHUNK"]
 
 #: Frames per call of a fallback method (the frames that need one, padded to a multiple of it).
 FALLBACK_CHUNK = 16
@@ -275,6 +275,34 @@ def _solve_marker_arrays(model_list, markers: list, solver: Solver, devices, q_i
         for j, k in enumerate(members):
             out[k] = dataclasses.replace(_cut(sol, bounds[j], bounds[j + 1], order), timing=timing)
     return out
+
+
+@float64
+def warm_up(model: Model, solver: Solver | None = None, *, fallback: bool = True) -> dict[str, float]:
+    """Trace and compile, or load from the caches, the programs :func:`solve` runs for
+    ``model``: its chunk of :attr:`Padding.chunk_frames` frames and, with ``fallback``, the
+    fallback methods' chunk of :data:`FALLBACK_CHUNK` frames (run only on frames the fast
+    method does not converge on). With the persistent cache on
+    (:func:`gojax.configure`), later processes then load them: every model of the same joint
+    model, side and marker slots shares them, whatever its subject, marker set or trial
+    length. The programs run once on frames with every marker missing (nothing is solved).
+
+    Returns the seconds spent on each program (``{"solve": s, "fallback": s}``).
+    """
+    solver = Solver() if solver is None else solver
+    if solver.padding.marker_slots:
+        model, _ = padded_model(model, solver.padding.marker_slots)
+    chunks = {"solve": (dataclasses.replace(solver, fallback=()), solver.padding.chunk_frames)}
+    if fallback and solver.fallback:
+        rest = dataclasses.replace(solver, method=solver.fallback[0], fallback=solver.fallback[1:])
+        chunks["fallback"] = (rest, FALLBACK_CHUNK)
+    seconds = {}
+    for name, (settings, frames) in chunks.items():
+        t0 = time.perf_counter()
+        missing = np.full((frames, model.n_markers, 3), np.nan)
+        jax.block_until_ready(_solve_chunk(model, settings, missing, None, None).q)
+        seconds[name] = time.perf_counter() - t0
+    return seconds
 
 
 def _same_model(a: Model, b: Model) -> bool:
