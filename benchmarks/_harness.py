@@ -415,6 +415,20 @@ def failed_row(cells, error: str, n_columns: int) -> list:
     return list(cells) + [f"FAILED: {error[:100]}"] + [""] * (n_columns - len(cells) - 1)
 
 
+def missing_shared_data(script: str, data, files) -> bool:
+    """Whether any of ``files`` is missing in the shared-data folder ``data``; if so, says that
+    ``script`` is skipped and why (the real trials live in ../shared/data beside the project)."""
+    from pathlib import Path
+
+    missing = [f for f in files if not (Path(data) / f).exists()]
+    if missing:
+        print(
+            f"{script}: skipped: shared data not found ({', '.join(missing)} missing in {Path(data).resolve()}); "
+            "the real trials live in ../shared/data beside the project"
+        )
+    return bool(missing)
+
+
 def checks_lines(checks, passed: str) -> list:
     """Markdown of the failed checks (never dropped), or ``passed`` when there are none."""
     if checks:

@@ -342,12 +342,7 @@ def main(argv=None) -> int:
     gj.configure(x64=True)
 
     data = Path(args.data)
-    missing = [f for f in (STATIC, WALK, MODEL, SETUP) if not (data / f).exists()]
-    if missing:
-        print(
-            f"bench_opensim: skipped: shared data not found ({', '.join(missing)} missing in {data.resolve()}); "
-            "the real trials live in ../shared/data beside the project"
-        )
+    if h.missing_shared_data("bench_opensim", data, (STATIC, WALK, MODEL, SETUP)):
         return 0
     faulthandler.dump_traceback_later(args.timeout, exit=True)
     args.models = [m.strip().upper() for m in args.model.split(",") if m.strip()]

@@ -590,12 +590,7 @@ def main(argv=None) -> int:
         p.error("--repeats must be at least 1")
 
     data = Path(args.data)
-    missing = [f for f in (STATIC, WALK, MODEL, SETUP) if not (data / f).exists()]
-    if missing:
-        print(
-            f"bench_process: skipped: shared data not found ({', '.join(missing)} missing in {data.resolve()}); "
-            "the real trials live in ../shared/data beside the project"
-        )
+    if h.missing_shared_data("bench_process", data, (STATIC, WALK, MODEL, SETUP)):
         return 0
     run = h.Run("process", args)
     work = Path(tempfile.mkdtemp(prefix="gojax-bench-process-"))

@@ -6,7 +6,8 @@ a :class:`Solution` holds per-frame results and result codes (:data:`RESULT_NAME
 Below it: marker moments, the marker-based initial guess, the rigid-segment SQP (its loop
 carried by :func:`optimistix.root_find`) and its joint Jacobians, the optimistix
 KKT-Newton and augmented-Lagrangian methods, the one
-implicit-differentiation rule, the one padding rule, and JAX's persistent compilation cache.
+implicit-differentiation rule, the one padding rule, and the caches of compiled programs
+(JAX's persistent compilation cache and gojax's program cache; :func:`warm_up` fills them).
 """
 
 from .._cache import (

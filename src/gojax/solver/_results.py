@@ -38,8 +38,9 @@ class Timing:
 
     Attributes:
         seconds: the whole call, from its start until the solution was ready.
-        compile_seconds: of which tracing and compiling (0 when every program came from
-            JAX's in-memory or persistent cache), as reported by JAX's own monitoring events.
+        compile_seconds: of which tracing, compiling and loading programs (close to 0 when
+            every program was in memory already; a fraction of a second when loaded from the
+            persistent caches), as reported by JAX's monitoring events and gojax's program cache.
         staged: whether the spherical first stage ran (models with a parallel mechanism).
         fallback_frames: frames re-solved by the fallback methods.
     """

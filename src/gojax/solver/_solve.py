@@ -9,7 +9,9 @@
    that no frame lands on a wrong assembly branch;
 3. the trial cut into chunks of a fixed number of frames (:class:`Padding`, the last chunk
    padded) and its markers laid out in fixed slots per segment, so that trials of any
-   length and marker set share one compiled program per joint model;
+   length and marker set share one compiled program per joint model, kept by the program
+   cache (:func:`gojax.solver.run_program`: traced once per process, and with the
+   persistent cache on, loaded by later processes instead of traced; :func:`warm_up`);
 4. the fast method on every frame and, outside ``jax.jit``, the fallback methods compiled
    and run only on the frames that need them (inside ``jax.jit``, under ``lax.cond``);
 5. a :class:`Solution` with per-frame result codes and its :class:`Timing`.
