@@ -38,7 +38,8 @@ def _spherical_start(model: Model, solver: Solver, q0, m, weights, moments):
     (:attr:`Solver.spherical_start`): the start of the final solve (frames whose steps
     failed keep ``q0``)."""
     lam0 = jnp.zeros((q0.shape[0], 0), q0.dtype)  # unused by the rigid SQP
-    q, _, code, _ = _run_method(spherical_version(model), solver, solver.spherical_start, q0, lam0, m, weights, moments)
+    start = spherical_version(model)
+    q, _, code, _ = _run_method(start, solver, solver.spherical_start, q0, lam0, m, weights, moments, multipliers=False)
     return jnp.where((code != NONFINITE)[:, None, None], q, q0)
 
 
@@ -59,7 +60,9 @@ def take_where(need, first, second):
     )
 
 
-def _run_method(model, solver: Solver, method, q0, lam0, m, weights, moments):
+def _run_method(model, solver: Solver, method, q0, lam0, m, weights, moments, multipliers: bool = True):
+    """``(q, multipliers, code, steps)`` of ``method`` from ``q0``; the rigid SQP skips the
+    multipliers (zeros) with ``multipliers=False``."""
     if isinstance(method, RigidSQP):
         return solve_sqp(
             model,
@@ -72,6 +75,7 @@ def _run_method(model, solver: Solver, method, q0, lam0, m, weights, moments):
             chunk_frames=method.chunk_frames,
             max_step=method.max_step,
             moments=moments,
+            multipliers=multipliers,
         )
     return batched(model, method, solver.constraint_tol, q0, lam0, m, weights)
 

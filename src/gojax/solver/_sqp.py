@@ -329,6 +329,7 @@ def solve_sqp(
     chunk_frames: int | None = None,
     max_step: float = 0.05,
     moments: MarkerMoments | None = None,
+    multipliers: bool = True,
 ):
     """Solve every frame from ``q0`` (projected onto the rigid manifold first).
 
@@ -341,7 +342,9 @@ def solve_sqp(
     1 (not converged within ``max_steps``), 2 (non-finite). ``weights`` are zero for
     missing markers; every frame must have at least 3 weighted markers per segment.
     ``moments``: :func:`~gojax.solver.marker_moments` of ``markers`` and ``weights``, when
-    the caller has them already.
+    the caller has them already. ``multipliers=False`` returns zeros for the multipliers
+    (for a start that only needs ``q``: their least-squares solve is about a sixth of a
+    solve's time).
     """
     F = q0.shape[0]
     if chunk_frames is not None and F > chunk_frames:
@@ -364,6 +367,7 @@ def solve_sqp(
                 max_steps=max_steps,
                 max_step=max_step,
                 moments=mom,
+                multipliers=multipliers,
             )
 
         mom = marker_moments(model, markers, weights) if moments is None else moments
@@ -391,5 +395,8 @@ def solve_sqp(
     phi_all = jax.vmap(lambda qq: _frame_constraints(model, qq))(q)
     ok = done & ~nonfinite & (jnp.max(jnp.abs(phi_all), axis=-1) <= constraint_tol)
     code = jnp.where(ok, SUCCESS, jnp.where(nonfinite, NONFINITE, NOT_CONVERGED))
-    lam_full = full_multipliers(model, q, lam, markers, weights)
+    if multipliers:
+        lam_full = full_multipliers(model, q, lam, markers, weights)
+    else:
+        lam_full = jnp.zeros((q.shape[0], model.n_constraints), q.dtype)
     return q, lam_full, code.astype(jnp.int32), steps
