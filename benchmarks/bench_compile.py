@@ -27,8 +27,10 @@ cache read, and the solve); "second solve s" the second (the solve alone). The r
 Inside each process, ``jax.monitoring`` listeners count the persistent-cache hits and misses
 and sum the tracing, lowering and XLA-compile (or cache read) durations of the two solve
 calls; the cache directory is listed after each run (files and bytes), so that a cache that
-is not written or not hit shows up in the table. The persistent cache stores only XLA's
-compiled executables: tracing and lowering are paid in every new process.
+is not written or not hit shows up in the table. The persistent cache stores XLA's compiled
+executables; gojax's program cache (``gojax-programs`` in the same folder) stores the traced
+programs, so that a warm process neither traces nor lowers the solver (its loading time is
+counted with the compilation).
 
 Writes ``benchmarks/results/compile.json`` and ``compile.md`` (or ``--out DIR``) and prints
 the Markdown table.
