@@ -110,6 +110,7 @@ def _solve_batch(args) -> int:
     folder_names = [f"{k:02d}_{n}" if n in dup else n for k, n in enumerate(names)]
     bar = Progress(len(paths) * len(models), args.quiet)
     failures, rows = [], []
+    calibrations = {}  # (model, the trial's labels) -> Calibration, with a static
     solved_frames, incomplete, failed_runs = 0, 0, 0
 
     def destination(folder, m):
@@ -141,17 +142,23 @@ def _solve_batch(args) -> int:
         for m in models:
             bar.show(f"{p.name} {m}")
             try:
-                cal = calibrate_static(
-                    trial if static is None else static,
-                    m,
-                    args.side,
-                    markerset,
-                    functional,
-                    labels=trial.labels,
-                    mechanism_reference=args.mechanism_reference,
-                    measurements=subject_measurements(args, p if static is None else args.static),
-                    hip_regression=getattr(args, "hip_regression", "davis"),
-                )
+                # one static calibrates each model once for every trial with the same labels
+                key = None if static is None else (m, tuple(sorted(trial.labels)))
+                cal = calibrations.get(key)
+                if cal is None:
+                    cal = calibrate_static(
+                        trial if static is None else static,
+                        m,
+                        args.side,
+                        markerset,
+                        functional,
+                        labels=trial.labels,
+                        mechanism_reference=args.mechanism_reference,
+                        measurements=subject_measurements(args, p if static is None else args.static),
+                        hip_regression=getattr(args, "hip_regression", "davis"),
+                    )
+                    if key is not None:
+                        calibrations[key] = cal
                 tr = cal.prepare(trial)
                 model = cal.model
                 gaps = check_trial(model, tr)
