@@ -134,19 +134,24 @@ def program_folder() -> Path | None:
     return Path(base) / "gojax-programs"
 
 
-def _program_key(name: str, static, treedef, leaves) -> str:
+@functools.cache
+def _installation() -> str:
+    """What a process cannot change once JAX runs: gojax's source, the JAX and jaxlib
+    versions, the backend and its device (read once: the package metadata is files)."""
     from importlib.metadata import version
 
+    return "\0".join(
+        [_source_digest(), jax.__version__, version("jaxlib"), jax.default_backend(), str(jax.devices()[0].device_kind)]
+    )
+
+
+def _program_key(name: str, static, treedef, leaves) -> str:
     h = hashlib.sha256()
     parts = [
         name,
-        _source_digest(),
-        jax.__version__,
-        version("jaxlib"),
+        _installation(),
         os.environ.get("XLA_FLAGS", ""),
         str(bool(jax.config.jax_enable_x64)),
-        jax.default_backend(),
-        str(jax.devices()[0].device_kind),
         str(jax.tree_util.tree_structure(static)),
         repr(jax.tree_util.tree_leaves(static)),
         str(treedef),

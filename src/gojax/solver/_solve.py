@@ -105,12 +105,23 @@ def _solve_chunk(model: Model, solver: Solver, markers, q_init, sharding) -> Sol
     return Solution(**dict(zip(_SOLUTION_ARRAYS, out)))
 
 
+def _main_settings(solver: Solver) -> Solver:
+    """The settings of the main program: ``solver`` without its fallback methods."""
+    return dataclasses.replace(solver, fallback=())
+
+
+def _fallback_settings(solver: Solver) -> Solver:
+    """The settings of the fallback program: the first fallback method as the method, the
+    others as its fallbacks (in the same program, under ``lax.cond``)."""
+    return dataclasses.replace(solver, method=solver.fallback[0], fallback=solver.fallback[1:])
+
+
 def _concrete(model: Model, solver: Solver, markers: np.ndarray, q_init, sharding, chunk: int) -> tuple[Solution, int]:
     """The solve of concrete (padded) arrays, ``chunk`` frames per call of one compiled
     program (``markers`` has a multiple of ``chunk`` frames), then the fallback methods on
     the frames that need them. Returns the solution and the number of frames the fallback
     re-solved."""
-    main = dataclasses.replace(solver, fallback=())
+    main = _main_settings(solver)
     parts = []
     for a in range(0, markers.shape[0], chunk):  # dispatched asynchronously, one after the other
         q = None if q_init is None else q_init[a : a + chunk]
@@ -135,7 +146,7 @@ def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init)
         return sol, 0
     # the frames that need it, padded to a multiple of the chunk by repeating one
     pad = np.concatenate([need, np.full(-need.size % FALLBACK_CHUNK, need[0])])
-    rest = dataclasses.replace(solver, method=solver.fallback[0], fallback=solver.fallback[1:])
+    rest = _fallback_settings(solver)
     parts = []
     for a in range(0, pad.size, FALLBACK_CHUNK):
         rows = pad[a : a + FALLBACK_CHUNK]
@@ -294,10 +305,9 @@ def warm_up(model: Model, solver: Solver | None = None, *, fallback: bool = True
     solver = Solver() if solver is None else solver
     if solver.padding.marker_slots:
         model, _ = padded_model(model, solver.padding.marker_slots)
-    chunks = {"solve": (dataclasses.replace(solver, fallback=()), solver.padding.chunk_frames)}
+    chunks = {"solve": (_main_settings(solver), solver.padding.chunk_frames)}
     if fallback and solver.fallback:
-        rest = dataclasses.replace(solver, method=solver.fallback[0], fallback=solver.fallback[1:])
-        chunks["fallback"] = (rest, FALLBACK_CHUNK)
+        chunks["fallback"] = (_fallback_settings(solver), FALLBACK_CHUNK)
     seconds = {}
     for name, (settings, frames) in chunks.items():
         t0 = time.perf_counter()
