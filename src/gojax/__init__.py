@@ -104,6 +104,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the names that __getattr__ impo
     from .study import compare_vendor_angles, read_vendor_angles, synthetic
     from .subject import (
         MARKERSETS,
+        BilateralCalibration,
         Calibration,
         FitCheck,
         FunctionalAxis,
@@ -188,6 +189,7 @@ _EXPORTS = {
     ),
     "subject": (
         "MARKERSETS",
+        "BilateralCalibration",
         "Calibration",
         "FitCheck",
         "FunctionalAxis",
@@ -304,6 +306,7 @@ __all__ = [
     "build_model",
     "calibrate_static",
     "Calibration",
+    "BilateralCalibration",
     "load_standard",
     "select_markers",
     "check_trial",

@@ -16,8 +16,14 @@ from ._passive import (
     reference_pose,
     relative_motion_jacobian,
 )
+from ._pelvis import MIN_TRAVEL_M, PELVIS_ANGLE_NAMES, foot_progression, pelvis_angles, progression_frame
 
 __all__ = [
+    "pelvis_angles",
+    "foot_progression",
+    "progression_frame",
+    "PELVIS_ANGLE_NAMES",
+    "MIN_TRAVEL_M",
     "JointKinematics",
     "joint_kinematics",
     "joint_angles_displacements",

@@ -32,7 +32,7 @@ are relative to their mean over the frames given.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import jax
 import numpy as np
@@ -43,6 +43,7 @@ from ..geometry import _frames as frames
 from ..geometry import _natural as natural
 from ..geometry._namespace import namespace
 from ..model._model import Model
+from ._pelvis import PELVIS_ANGLE_NAMES, foot_progression, pelvis_angles, progression_frame
 
 __all__ = [
     "JointKinematics",
@@ -59,22 +60,45 @@ DISPLACEMENT_NAMES = ("LM", "AP", "PD")
 
 @dataclass(frozen=True)
 class JointKinematics:
-    """Joint angles (degrees) and displacements (millimetres) per joint name."""
+    """Joint angles (degrees) and displacements (millimetres) per joint name, and the pelvis and
+    foot progression angles per side (:mod:`gojax.kinematics._pelvis`).
+
+    Attributes:
+        angles: joint name -> ``[F, 3]`` degrees (FE, AA, IER).
+        displacements: joint name -> ``[F, 3]`` mm (LM, AP, PD).
+        pelvis: side -> ``[F, 3]`` degrees (tilt, obliquity, rotation), in the progression frame.
+        foot_progression: side -> ``[F]`` degrees (toe-in +).
+        progression: ``[3, 3]`` the progression frame (columns: walking direction, up, right, in
+            laboratory coordinates), or None where it could not be found.
+    """
 
     angles: dict
     displacements: dict
+    pelvis: dict = field(default_factory=dict)
+    foot_progression: dict = field(default_factory=dict)
+    progression: np.ndarray | None = None
 
-    def table(self, joints=("hip", "knee", "ankle")):
-        """Columns ``{"hip_FE": [F], ...}`` of angles and displacements, as numpy."""
+    def table(self, joints=None):
+        """Columns ``{"hip_FE": [F], ...}`` of angles and displacements, as numpy, for ``joints``
+        (default: every joint, in the model's order; ``"right_hip_FE"`` ... for both limbs), then
+        ``pelvis_tilt``, ``pelvis_obliquity``, ``pelvis_rotation`` and ``foot_progression``
+        (prefixed ``right_`` / ``left_`` for both limbs)."""
+        joints = tuple(self.angles) if joints is None else tuple(joints)
         cols = {}
         for j in joints:
             if j in self.angles:
                 for k, n in enumerate(ANGLE_NAMES):
-                    cols[f"{j}_{n}"] = np.asarray(self.angles[j][:, k])
+                    cols[f"{j}_{n}"] = np.asarray(self.angles[j][..., k])
         for j in joints:
             if j in self.displacements:
                 for k, n in enumerate(DISPLACEMENT_NAMES):
-                    cols[f"{j}_{n}"] = np.asarray(self.displacements[j][:, k])
+                    cols[f"{j}_{n}"] = np.asarray(self.displacements[j][..., k])
+        both = len(self.pelvis) > 1
+        for side, a in self.pelvis.items():
+            for k, n in enumerate(PELVIS_ANGLE_NAMES):
+                cols[f"{side}_pelvis_{n}" if both else f"pelvis_{n}"] = np.asarray(a[..., k])
+        for side, a in self.foot_progression.items():
+            cols[f"{side}_foot_progression" if both else "foot_progression"] = np.asarray(a)
         return cols
 
 
@@ -158,8 +182,10 @@ def joint_kinematics(model: Model, q: Float[Array, "*batch S 12"]) -> JointKinem
 
     Returns a :class:`JointKinematics` with ``angles[name]`` ``[F, 3]`` degrees
     (FE, AA, IER) and ``displacements[name]`` ``[F, 3]`` mm (LM, AP, PD), for each
-    of the model's joints ("ankle", "knee", "hip"). See the module docstring for the
-    sign conventions. A concrete ``q`` gives numpy arrays (computed on the host, with no
+    of the model's joints ("ankle", "knee", "hip"; "right_ankle" ... "left_hip" for both limbs).
+    See the module docstring for the sign conventions. For a concrete ``q [F, S, 12]`` of a model
+    with a pelvis, the pelvis angles and foot progression angles of each side too
+    (:mod:`gojax.kinematics._pelvis`). A concrete ``q`` gives numpy arrays (computed on the host, with no
     program compiled); under ``jax.jit``, ``grad`` or ``vmap`` the result is traced.
     """
     q = q if isinstance(q, jax.core.Tracer) else np.asarray(q, dtype=float)
@@ -173,4 +199,22 @@ def joint_kinematics(model: Model, q: Float[Array, "*batch S 12"]) -> JointKinem
                 d = d - xp.nanmean(d.reshape(-1, 3), axis=0)
         angles[j.name] = a
         disps[j.name] = d
-    return JointKinematics(angles=angles, displacements=disps)
+    if isinstance(q, jax.core.Tracer):
+        return JointKinematics(angles=angles, displacements=disps)
+    kinds = [model.kind_of(s) for s in range(model.n_segments)]
+    if "pelvis" not in kinds or q.ndim != 3:
+        return JointKinematics(angles=angles, displacements=disps)
+    q_pelvis = q[:, kinds.index("pelvis")]
+    P, why = progression_frame(q_pelvis)
+    if P is None and why != "no solved frame":
+        warnings.warn(f"pelvis and foot progression angles left NaN: {why}", stacklevel=2)
+    sides = [model.side_of(j.distal) for j in model.joints] or [model.side]
+    pelvis, feet = {}, {}
+    for side in dict.fromkeys(x for x in sides if x):
+        pelvis[side] = (
+            pelvis_angles(q_pelvis, side, P) if P is not None else np.full(q_pelvis.shape[:-1] + (3,), np.nan)
+        )
+        foot = [s for s in range(model.n_segments) if kinds[s] == "foot" and model.side_of(s) == side]
+        if foot:
+            feet[side] = foot_progression(q[:, foot[0]], side, P)
+    return JointKinematics(angles=angles, displacements=disps, pelvis=pelvis, foot_progression=feet, progression=P)

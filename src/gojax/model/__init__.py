@@ -2,6 +2,7 @@
 by name (SSS ... PPS), and :class:`Model`, the segments, markers and joints as one differentiable pytree.
 """
 
+from ._bilateral import BILATERAL_SEGMENTS, LEFT_LIMB, RIGHT_LIMB, bilateral_model, is_bilateral, limb_indices
 from ._joint_models import JOINT_MODELS, build_joints, parse_joint_model, spherical_version
 from ._mechanisms import mechanism_constants, mechanism_joint, with_mechanism_constants
 from ._model import (
@@ -23,6 +24,12 @@ from ._presets import DEFAULT_PRESETS, PRESETS, REFERENCE_SHANK_LENGTH, Contact,
 from ._primitives import AxisAngle, Joint, JointConstraint, Ligament, SphereOnPlane, SphereOnSphere, Spherical
 
 __all__ = [
+    "bilateral_model",
+    "is_bilateral",
+    "limb_indices",
+    "BILATERAL_SEGMENTS",
+    "RIGHT_LIMB",
+    "LEFT_LIMB",
     "JOINT_MODELS",
     "parse_joint_model",
     "build_joints",

@@ -165,7 +165,7 @@ def mechanism_constants(model: Model, joint: str) -> dict:
     (and ``spherical_centre_proximal`` / ``_distal`` for a spherical joint)."""
     _, j = _p_joint(model, joint)
     geom = _geom(model)
-    foot_distal = j.distal == FOOT
+    foot_distal = model.kind_of(j.distal) == "foot"
 
     def back(n, seg, direction=False):
         role = _role_of(j, seg)
@@ -216,7 +216,7 @@ def with_mechanism_constants(model: Model, joint: str, **changes) -> Model:
     non-zero normals)."""
     k, j = _p_joint(model, joint)
     geom = _geom(model)
-    foot_distal = j.distal == FOOT
+    foot_distal = model.kind_of(j.distal) == "foot"
     by_name = dict(zip(j.names, range(len(j.constraints))))
     cons = list(j.constraints)
     for key, value in changes.items():

@@ -61,7 +61,8 @@ class Model(eqx.Module):
         marker_coords: ``[M, 3]`` natural coordinates of every marker in its segment.
         marker_weights: ``[M]`` weights of the least-squares objective (1 by default).
         joints: the joints, each a tuple of constraints.
-        side: "right" or "left": the side of every segment that ``segment_sides`` does not name.
+        side: "right" or "left": the side of every segment that ``segment_sides`` does not name
+            ("both" for a model of both limbs, :func:`gojax.model.bilateral_model`).
         segment_kinds: the anatomical kind of every segment ("foot", "shank", "thigh",
             "pelvis", ...; it chooses the segment's JCS frame: Buw for a foot, Buv
             otherwise); empty: the segment names.
@@ -138,10 +139,22 @@ class Model(eqx.Module):
         raise UnknownNameError(f"model has no joint {name!r}; it has {self.joint_names}")
 
     @property
+    def joint_models(self) -> dict:
+        """The model string, ankle-knee-hip (e.g. "UHS"), of each side's limb: ``{side: str}``
+        (one entry for a single limb; "right" and "left" for both limbs)."""
+        kinds: dict = {}
+        for j in self.joints:
+            kinds.setdefault(self.side_of(j.distal), {})[j.role] = j.kind
+        return {s: "".join(k.get(n, "?")[0] for n in ("ankle", "knee", "hip")) for s, k in kinds.items()}
+
+    @property
     def joint_model(self) -> str:
-        """The model string, ankle-knee-hip (e.g. "UHS"), from the joints' anatomical roles."""
-        kinds = {j.role: j.kind for j in self.joints}
-        return "".join(kinds.get(n, "?")[0] for n in ("ankle", "knee", "hip"))
+        """The model string, ankle-knee-hip (e.g. "UHS"), from the joints' anatomical roles; for
+        both limbs with different models, ``"right PPS, left SSS"``."""
+        per_side = self.joint_models
+        if len(set(per_side.values())) == 1:
+            return next(iter(per_side.values()))
+        return ", ".join(f"{s} {m}" for s, m in per_side.items())
 
     @property
     def constraint_names(self) -> tuple[str, ...]:

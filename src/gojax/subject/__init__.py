@@ -11,6 +11,7 @@ X anterior, Y up, Z right (:func:`load_standard`).
 """
 
 from .._errors import MarkerSetError, SubjectError
+from ._bilateral import BilateralCalibration
 from ._detection import detect_markerset, get_markerset, markerset_from_labels
 from ._functional import (
     FunctionalAxis,
@@ -68,6 +69,7 @@ __all__ = [
     "build_model",
     "calibrate_static",
     "Calibration",
+    "BilateralCalibration",
     "harrington_hip_centres",
     "DELP_SUBTALAR_AXIS",
     "align_mechanisms",

@@ -271,7 +271,10 @@ def calibrate_static(
             path (loaded and rotated to X anterior, Y up, Z right). A dynamic trial works
             too: its quietest ``quiet_seconds`` window is used (no static available).
         joints: joint model string (ankle, knee, hip), one of :data:`gojax.JOINT_MODELS`, or a mapping.
-        side: "right" or "left".
+        side: "right", "left" or "both" (one pelvis and both limbs, :mod:`gojax.subject._bilateral`;
+            ``joints`` and ``functional`` then are one value for both limbs or
+            ``{"right": ..., "left": ...}``, and the result is a
+            :class:`~gojax.subject.BilateralCalibration`).
         markerset: a built-in marker set name, a mapping, a TOML/JSON file or a
             :class:`~gojax.MarkerSet` (default: detected from the labels).
         functional: ``{"hip_centre": gj.score_centre(...), "knee_axis": gj.sara_axis(...)}``
@@ -302,13 +305,30 @@ def calibrate_static(
             ``mechanism_reference``.
 
     Returns:
-        A :class:`Calibration`: the model plus how it was obtained (:func:`build_model`
-        returns the model alone).
+        A :class:`Calibration` (a :class:`~gojax.subject.BilateralCalibration` for
+        ``side="both"``): the model plus how it was obtained (:func:`build_model` returns the
+        model alone).
     """
-    if side not in ("right", "left"):
-        raise InputError(f"side must be 'right' or 'left', got {side!r}")
+    if side not in ("right", "left", "both"):
+        raise InputError(f"side must be 'right', 'left' or 'both', got {side!r}")
     if mechanism_reference not in ("static", "frames"):
         raise InputError(f"mechanism_reference must be 'static' or 'frames', got {mechanism_reference!r}")
+    if side == "both":
+        from ._bilateral import calibrate_bilateral  # builds on this module: imported when used
+
+        if not isinstance(static, Trial):
+            path = Path(static)
+            static, _, axes = load_standard(path, units=units)
+            if path.suffix.lower() == ".c3d":
+                from ..data import read_processing
+
+                processing = read_processing(path)
+                measurements = processing if measurements is None else measurements.merged(processing)
+        return calibrate_bilateral(
+            static, joints, markerset, functional, frames=frames, labels=labels, quiet_seconds=quiet_seconds,
+            weights=weights, mechanism_reference=mechanism_reference, measurements=measurements,
+            hip_regression=hip_regression,
+        )  # fmt: skip
     kinds = parse_joint_model(joints)
     joints_str = joints if isinstance(joints, str) else "".join(str(kinds[k])[0] for k in ("ankle", "knee", "hip"))
     functional = check_functional(functional)
