@@ -17,6 +17,10 @@ def _session_cache_dir() -> Path:
 
 # the tests compute with JAX on gojax's results: float64 for the whole process, as a user would
 gj.configure(x64=True, cache=_session_cache_dir())
+# the processes the tests start (the command line, the notebook's kernel) share that cache, and
+# never touch the user's own ~/.cache/gojax; a test of the cache itself sets its own folder
+os.environ.setdefault("GOJAX_CACHE_DIR", str(_session_cache_dir()))
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(_session_cache_dir()))
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 

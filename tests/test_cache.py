@@ -125,7 +125,7 @@ def test_warmup_command_refuses_what_it_cannot_do(tmp_path):
         [str(gojax), "warmup", "--models", "SSS"],
         capture_output=True,
         text=True,
-        env={**os.environ, "GOJAX_CACHE_DIR": ""},
+        env={**{k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}, "GOJAX_CACHE_DIR": ""},
     )
     assert off.returncode == 2 and "cache is off" in off.stderr
     env = {**os.environ, "GOJAX_CACHE_DIR": str(tmp_path / "c")}

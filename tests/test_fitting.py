@@ -60,12 +60,13 @@ def pps_noisy():
     def loss(p):
         return marker_loss(par.apply(model, p), markers, SOLVER)
 
+    vg = jax.jit(jax.value_and_grad(loss))
     return {
         "model": model,
         "markers": markers,
         "par": par,
-        "fwd": jax.jit(loss),
-        "vg": jax.jit(jax.value_and_grad(loss)),
+        "fwd": lambda p: vg(p)[0],  # the loss by the program that gives the gradient: one compilation, not two
+        "vg": vg,
     }
 
 

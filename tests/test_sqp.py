@@ -187,7 +187,11 @@ def test_gradient_through_the_fast_path_matches_finite_differences():
     g = jax.grad(loss)(markers)
     direction = jnp.asarray(np.random.default_rng(2).normal(size=markers.shape))
     h = 1e-6  # truncation error ~h^2 (1e-8 relative here); q is solved to ~1e-13
-    fd = (loss(markers + h * direction) - loss(markers - h * direction)) / (2 * h)
+
+    def value(mk):  # the loss by the forward pass that jax.grad compiled (the same solve; no second compilation)
+        return jax.vjp(loss, mk)[0]
+
+    fd = (value(markers + h * direction) - value(markers - h * direction)) / (2 * h)
     assert abs(float(jnp.sum(g * direction)) - float(fd)) <= 1e-6 * max(1.0, abs(float(fd)))
     # and the same gradient as implicit differentiation at the optimistix KKT solution
     g_kkt = jax.grad(lambda mk: jnp.sum(probe * gj.solve(model, mk, KKT).q))(markers)

@@ -219,7 +219,9 @@ def _duplicate_label_before(src, dst, label, data_of):
 
 
 def _cli(static, walk, out, capsys):
-    rc = main(["solve", str(static), str(walk), "--model", "PPS", "--out", str(out), "--no-plot", "--quiet"])
+    # one limb: these are the single-limb fit check's cases (both limbs: tests/test_cli_bilateral.py)
+    args = ["solve", str(static), str(walk), "--model", "PPS", "--side", "right", "--out", str(out)]
+    rc = main(args + ["--no-plot", "--quiet"])
     cap = capsys.readouterr()
     assert "Traceback" not in cap.err
     return rc, cap.out + cap.err

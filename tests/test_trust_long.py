@@ -38,7 +38,7 @@ def test_the_lapack_free_jcs_equals_joint_angles_displacements(joint, side):
     fl = np.linspace(0.0, 60.0, 50) if joint == "knee" else np.linspace(-20.0, 15.0, 50)
     path = gj.mechanism_path(model, joint, fl, chunk=64)
     assert path.converged.all()
-    a, d = joint_angles_displacements(model, joint, jnp.asarray(path.q))
+    a, d = joint_angles_displacements(model, joint, np.asarray(path.q))  # the host (numpy) computation
     np.testing.assert_allclose(path.angles, np.asarray(a), atol=1e-10)
     np.testing.assert_allclose(path.displacements, np.asarray(d), atol=1e-10)
 

@@ -41,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("compare", help="the seed paper's study: Tables 1-2 and Figures 1-3 on your trials")
     c.add_argument("static")
     c.add_argument("trials", nargs="+")
-    c.add_argument("--side", default="right", choices=("right", "left"))
+    c.add_argument("--side", default="right", choices=("right", "left", "both"))
     c.add_argument("--out", default="gojax-compare")
     c.add_argument("--models", default="all", help="comma-separated joint models (default: the seven)")
     c.add_argument("--markerset", default=None, help="built-in marker set name or a TOML/JSON mapping file")
@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("trials", nargs="+")
     k.add_argument("--model", default="PPS")
     k.add_argument("--params", default="knee", help="mechanisms or constants, e.g. knee or knee.ACL_length,ankle")
-    k.add_argument("--side", default="right", choices=("right", "left"))
+    k.add_argument("--side", default="right", choices=("right", "left", "both"))
     k.add_argument("--steps", type=int, default=30)
     k.add_argument("--regularisation", type=float, default=1.0)
     k.add_argument("--markerset", default=None)
@@ -63,8 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
         "solve",
         help="calibrate on a static trial and solve C3D/TRC trials; writes angles, displacements, q, .mot, figure",
         description="Calibrate a model on STATIC (use '-' when there is none: a quiet window of each trial "
-        "calibrates it) and solve every TRIAL. Writes angles.csv, displacements.csv, frames.csv, q.npz, "
-        "kinematics.mot, angles.png and summary.json (one sub-folder per trial and per model when several).",
+        "calibrates it) and solve every TRIAL, both limbs with one pelvis by default. Writes angles.csv, "
+        "displacements.csv, frames.csv, q.npz, kinematics.mot, angles.png and summary.json (one sub-folder "
+        "per trial and per model when several).",
         epilog=EXIT_STATUS_HELP,
     )
     s.add_argument("static", help="static trial (C3D or TRC), or '-' for none")
@@ -72,7 +73,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--model", default="PPS", help="joint model (ankle, knee, hip), e.g. PPS; comma-separated list or 'all'"
     )
-    s.add_argument("--side", default="right", help="right or left")
+    s.add_argument(
+        "--side",
+        default=None,
+        choices=("both", "right", "left"),
+        help="both (one pelvis, both limbs), right or left; default: both where the static and the trial have "
+        "the markers of both limbs, else the limb they have (with a note)",
+    )
     s.add_argument("--out", default="gojax_results", help="output folder")
     s.add_argument(
         "--markerset",
@@ -108,13 +115,20 @@ def build_parser() -> argparse.ArgumentParser:
     w = sub.add_parser(
         "warmup",
         help="compile once the programs gojax solve runs for each joint model (later commands load them)",
-        description="Trace and compile the solver programs of the joint models, for the right and left limbs, "
-        "and keep them in the compilation cache (GOJAX_CACHE_DIR, default ~/.cache/gojax/jax): the first "
+        description="Trace and compile the solver programs of the joint models, for both limbs with one pelvis "
+        "(what gojax solve runs by default) or a single limb (--side right, left; all: the three), and keep "
+        "them in the compilation cache (GOJAX_CACHE_DIR, default ~/.cache/gojax/jax): the first "
         "gojax solve of each model then loads its program in about a second instead of compiling it. "
         "Any subject, marker set (up to 8 markers per segment) and trial length shares them.",
     )
     w.add_argument("--models", default="all", help="comma-separated joint models (default: the seven)")
-    w.add_argument("--side", default="both", choices=("right", "left", "both"))
+    w.add_argument(
+        "--side",
+        default="both",
+        choices=("both", "right", "left", "all"),
+        help="both: the programs of both limbs on one pelvis (gojax solve's default); right, left: of a "
+        "single limb (gojax solve --side right/left); all: the three",
+    )
     w.add_argument(
         "--no-fallback",
         action="store_true",

@@ -25,6 +25,9 @@ RESULT_FILES = (
     "kinematics.mot",
     "angles.png",
     "summary.json",
+    "vendor_comparison.png",
+    "vendor_comparison_right.png",
+    "vendor_comparison_left.png",
 )
 
 

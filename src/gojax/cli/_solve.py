@@ -1,4 +1,10 @@
-"""``gojax solve``: calibrate a model on a static and solve trials; one folder of results per trial and model."""
+"""``gojax solve``: calibrate a model on a static and solve trials; one folder of results per trial and model.
+
+Both limbs with one pelvis by default (``--side both``, :func:`gojax.subject._bilateral.calibrate_limbs`)
+where the static and the trial have the markers of both; where one of them lacks a limb's markers,
+the limb it has, with a note naming the missing limb and its markers (an explicit ``--side both``
+then is an error). ``--side right`` or ``--side left`` solves that limb alone, as a single limb.
+"""
 
 from __future__ import annotations
 
@@ -21,9 +27,12 @@ def _functional_labels(resolved, segment: str):
     return tech if len(tech) >= 3 else labs
 
 
-def _functional(args, side: str, markerset):
+def _functional(args, side: str, markerset, said: str = ""):
+    """The functional hip centre and knee axis of ``side`` ("both": ``{"right": ..., "left": ...}``)."""
     from ..subject import detect_markerset, load_standard, rename_labels, sara_axis, score_centre
 
+    if side == "both":
+        return {s: _functional(args, s, markerset, f"{s} ") for s in ("right", "left")}
     out = {}
     for key, path, prox, dist, fn in (
         ("hip_centre", args.hip_functional, "pelvis", "thigh", score_centre),
@@ -37,7 +46,7 @@ def _functional(args, side: str, markerset):
         p, d = _functional_labels(r, prox), _functional_labels(r, dist)
         res = fn(trial, p, d)
         print(
-            f"functional {key.replace('_', ' ')} from {Path(path).name}: {len(p)} {prox} and {len(d)} {dist} "
+            f"functional {said}{key.replace('_', ' ')} from {Path(path).name}: {len(p)} {prox} and {len(d)} {dist} "
             f"markers, range {res.range_deg:.0f} deg, residual {res.rms_mm:.1f} mm"
         )
         out[key] = res
@@ -62,6 +71,40 @@ def solve(args) -> int:
         return _solve_batch(args)
 
 
+def _other(side: str) -> str:
+    return "left" if side == "right" else "right"
+
+
+def _limbs_of_static(args, static, markerset) -> tuple[str, dict]:
+    """The limbs to solve with this static: ``args.side``, or for both limbs (the default) "both"
+    where it has the landmarks of both, else the limb it has (printing a note; an error for an
+    explicit ``--side both``); and ``{side: what the static lacks}`` of a limb left out. Prints the
+    marker set's reading of the labels."""
+    from ..subject import detect_markerset, static_limbs
+
+    name = Path(args.static).name
+    if args.side in ("right", "left"):
+        # a static without its landmarks fails here, once; the label -> role mapping in one line
+        found = detect_markerset(static, args.side, markerset)
+        print(f"marker set {found.name!r} ({found.protocol}): {found.one_line()}")
+        return args.side, {}
+    found, lacking = static_limbs(static, markerset)
+    for side, what in lacking.items():
+        if args.side == "both":
+            raise CommandLineError(
+                f"--side both: the static {name} lacks {what}, so the {side} limb cannot be modelled; "
+                f"--side {_other(side)} solves the {_other(side)} limb alone"
+            )
+        print(
+            f"note: the static {name} lacks {what}: the {_other(side)} limb alone is solved "
+            f"(--side {_other(side)}; --side both to require both limbs)"
+        )
+    first = next(iter(found.values()))
+    roles = {lab: r for ms in found.values() for lab, r in ms.roles.items()}
+    print(f"marker set {first.name!r} ({first.protocol}): " + " ".join(f"{lab}={r}" for lab, r in roles.items()))
+    return ("both" if len(found) == 2 else next(iter(found))), {s: f"the static lacks {w}" for s, w in lacking.items()}
+
+
 def _solve_batch(args) -> int:
     from .._config import version
     from ..data import mask_unconverged, summarise, write_trial_outputs
@@ -69,7 +112,7 @@ def _solve_batch(args) -> int:
     from ..model import JOINT_MODELS, parse_joint_model
     from ..solver import IMPLAUSIBLE
     from ..solver import solve as solve_trial
-    from ..subject import SubjectError, calibrate_static, check_fit, check_trial, detect_markerset, load_standard
+    from ..subject import SubjectError, calibrate_limbs, calibrate_static, check_fit, check_trial, load_standard
 
     models = [m.strip().upper() for m in args.model.split(",") if m.strip()]
     if args.model.strip().lower() == "all":
@@ -81,8 +124,8 @@ def _solve_batch(args) -> int:
         )
     for m in models:
         parse_joint_model(m)
-    if args.side not in ("right", "left"):
-        raise CommandLineError(f"--side must be right or left, got {args.side!r}")
+    if args.side not in (None, "both", "right", "left"):
+        raise CommandLineError(f"--side must be both, right or left, got {args.side!r}")
     paths = [Path(p) for p in args.trials]
     no_static = args.static in ("-", "none", "NONE")
     for p in ([] if no_static else [Path(args.static)]) + paths:
@@ -94,23 +137,24 @@ def _solve_batch(args) -> int:
     out = Path(args.out)
     check_writable(out)
     static = None
+    limbs = args.side if args.side in ("right", "left") else "both"  # without a static: each trial's own
+    static_lacking = {}  # side -> what the static lacks, for a limb left out
     if not no_static:
         static, _, axes = load_standard(args.static, units=args.units)
         if not axes.confident:
             print(
                 f"gojax solve: warning: lab axes of {Path(args.static).name} uncertain: {axes.reason}", file=sys.stderr
             )
-        # a static without its landmarks fails here, once; the label -> role mapping in one line
-        found = detect_markerset(static, args.side, markerset)
-        print(f"marker set {found.name!r} ({found.protocol}): {found.one_line()}")
-    functional = _functional(args, args.side, markerset)
+        limbs, static_lacking = _limbs_of_static(args, static, markerset)
+    functional = _functional(args, limbs, markerset)
 
     names = [p.stem for p in paths]
     dup = {n for n in names if names.count(n) > 1}
     folder_names = [f"{k:02d}_{n}" if n in dup else n for k, n in enumerate(names)]
     bar = Progress(len(paths) * len(models), args.quiet)
     failures, rows = [], []
-    calibrations = {}  # (model, the trial's labels) -> Calibration, with a static
+    calibrations = {}  # (model, the trial's labels) -> (Calibration, {side: what the labels lack}), with a static
+    notes = set()  # the notes of a limb left out, printed once per trial
     solved_frames, incomplete, failed_runs = 0, 0, 0
 
     def destination(folder, m):
@@ -125,7 +169,8 @@ def _solve_batch(args) -> int:
         failures.append((what, msg + (" (a previous run's results there removed)" if any(gone) else "")))
 
     print(
-        f"gojax {version()} solve: {len(paths)} trial(s) x {len(models)} model(s), {args.side} limb, "
+        f"gojax {version()} solve: {len(paths)} trial(s) x {len(models)} model(s), "
+        f"{'both limbs' if limbs == 'both' else f'{limbs} limb'}, "
         f"static: {'none (quiet window of each trial)' if no_static else Path(args.static).name}"
     )
     bar.show("loading")
@@ -144,21 +189,34 @@ def _solve_batch(args) -> int:
             try:
                 # one static calibrates each model once for every trial with the same labels
                 key = None if static is None else (m, tuple(sorted(trial.labels)))
-                cal = calibrations.get(key)
+                cal, lacking = calibrations.get(key) or (None, {})
                 if cal is None:
-                    cal = calibrate_static(
-                        trial if static is None else static,
-                        m,
-                        args.side,
-                        markerset,
-                        functional,
+                    options = dict(
                         labels=trial.labels,
                         mechanism_reference=args.mechanism_reference,
-                        measurements=subject_measurements(args, p if static is None else args.static),
+                        measurements=subject_measurements(args, p if static is None else args.static, limbs),
                         hip_regression=getattr(args, "hip_regression", "davis"),
                     )
+                    source = trial if static is None else static
+                    if limbs == "both":  # both limbs where the trial (and the static) have them
+                        cal, lacking = calibrate_limbs(source, m, markerset, functional, **options)
+                    else:
+                        cal = calibrate_static(source, m, limbs, markerset, functional, **options)
                     if key is not None:
-                        calibrations[key] = cal
+                        calibrations[key] = (cal, lacking)
+                # the static has both limbs (else `limbs` is one): what a limb lacks is the trial's
+                for side, what in lacking.items():
+                    if args.side == "both":
+                        raise SubjectError(
+                            f"--side both: {p.name} lacks {what}, so the {side} limb cannot be solved; "
+                            f"--side {_other(side)} solves the {_other(side)} limb alone"
+                        )
+                    if (p, side) not in notes:
+                        notes.add((p, side))
+                        print(
+                            f"note: {p.name} lacks {what}: the {cal.side} limb alone is solved "
+                            f"(--side {cal.side}; --side both to require both limbs)"
+                        )
                 tr = cal.prepare(trial)
                 model = cal.model
                 gaps = check_trial(model, tr)
@@ -168,16 +226,23 @@ def _solve_batch(args) -> int:
                 sol = fit.apply(sol)
                 kin = joint_kinematics(model, sol.q)
                 extra = {"axes": axes.reason, "axes_confident": bool(axes.confident), "file": str(p)}
+                if lacking or static_lacking:
+                    extra["limbs_not_solved"] = {
+                        **static_lacking,
+                        **{s: f"the trial lacks {w}" for s, w in lacking.items()},
+                    }
                 extra["fit_check"] = fit.info()
                 summary = summarise(model, tr, sol, calibration=cal, gaps=gaps, extra=extra)
                 lead, trail = edge_frames(sol)
                 summary["frames_outside_view"] = {"leading": lead, "trailing": trail}
                 if getattr(args, "compare_vendor", False):
-                    summary["vendor_comparison"], vendor = vendor_comparison(p, args.side, kin)
+                    summary["vendor_comparison"], vendor = vendor_comparison(p, cal.side, kin)
                 d = destination(folder, m)
                 write_in_place(d, write_trial_outputs, model, tr, sol, kin, summary, plot=not args.no_plot)
                 if getattr(args, "compare_vendor", False) and not args.no_plot:
-                    write_vendor_figure(d, tr.time, kin, vendor, summary["vendor_comparison"], f"{p.name} {m}")
+                    write_vendor_figure(
+                        d, tr.time, kin, vendor, summary["vendor_comparison"], f"{p.name} {m}", cal.side
+                    )
                 rows.append((p.name, m, summary, d))
                 solved_frames += summary["converged_frames"] + summary["implausible_frames"]
                 incomplete += unsolved > 0 or fit.n_implausible > 0
@@ -205,6 +270,11 @@ def _solve_batch(args) -> int:
             print(
                 f"  note: {edges['leading']} frame(s) at the start and {edges['trailing']} at the end have too few "
                 "markers (subject out of view): outside the solved interval, not counted as unsolved"
+            )
+        if s.get("marker_rms_mm_per_side"):
+            print(
+                "  both limbs: marker RMS "
+                + ", ".join(f"{k} {mm(v).strip()}" for k, v in s["marker_rms_mm_per_side"].items())
             )
         if s["frames_not_converged"] and s["converged_frames"]:
             print(f"  note: marker RMS and max |Phi| are over the {s['converged_frames']} converged frames")

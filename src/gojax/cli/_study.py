@@ -39,16 +39,22 @@ def compare(args) -> int:
     )
     tables = study.write_tables(comp, args.out)
     study.write_figures(comp, args.out)
-    print("Table 1. RMS differences between joint rotations (deg)")
-    print(tables["table1"])
-    print("Table 2. RMS differences between joint displacements (mm)")
-    print(tables["table2"])
-    for name, (n, source) in comp.cycles.items():
-        print(
-            f"{name}: {n} gait cycle(s) from {source}"
-            if n
-            else f"{name}: no complete gait cycle found; the whole trial was time-normalised"
-        )
+    for side in comp.sides:
+        sfx = f"_{side}" if comp.side == "both" else ""
+        limb = f", {side} limb" if comp.side == "both" else ""
+        print(f"Table 1{limb}. RMS differences between joint rotations (deg)")
+        print(tables[f"table1{sfx}"])
+        print(f"Table 2{limb}. RMS differences between joint displacements (mm)")
+        print(tables[f"table2{sfx}"])
+    for name in comp.cycles:
+        for side in comp.sides:
+            n, source = comp.cycles_of(name, side)
+            who = f"{name} ({side})" if comp.side == "both" else name
+            print(
+                f"{who}: {n} gait cycle(s) from {source}"
+                if n
+                else f"{who}: no complete gait cycle found; the whole trial was time-normalised"
+            )
     bad = {
         (t, m): s.report()
         for t, ms in comp.solutions.items()
@@ -58,6 +64,7 @@ def compare(args) -> int:
     for (t, m), rep in bad.items():
         print(f"  warning: {m} on {t}: {rep}")
     summary = {
+        "side": comp.side,
         "models": list(comp.models),
         "cycles": comp.cycles,
         "table1": comp.table1,
@@ -65,5 +72,10 @@ def compare(args) -> int:
         "seconds": time.perf_counter() - t0,
     }
     (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
-    print(f"wrote table1/table2 (.csv, .md), figure1-3.png and summary.json to {args.out}/")
+    what = (
+        "table1/table2_right/_left (.csv, .md), figure1-3_right/_left.png"
+        if comp.side == "both"
+        else "table1/table2 (.csv, .md), figure1-3.png"
+    )
+    print(f"wrote {what} and summary.json to {args.out}/")
     return 0

@@ -25,12 +25,15 @@ header cannot be read or unknown length units are errors, not warnings.
 from .._errors import TrialFileError
 from ._axes import AxesGuess, detect_axes, to_standard_frame
 from ._events import detect_heel_strikes
+from ._figures import SIDE_COLOURS, plot_bilateral_angles
 from ._files import FORCE_EXTENSIONS, TRIAL_EXTENSIONS
 from ._forces import COP_MIN_FORCE_N, ForcePlate, load_force_plates
 from ._load import load_trial
 from ._measurements import SubjectMeasurements, read_measurements, read_processing
 from ._outputs import (
     ANGLE_COLUMNS,
+    BILATERAL_ANGLE_COLUMNS,
+    BILATERAL_DISPLACEMENT_COLUMNS,
     DISPLACEMENT_COLUMNS,
     OUTCOME_KEYS,
     mask_unconverged,
@@ -45,6 +48,10 @@ from ._units import length_scale
 
 __all__ = [
     "ANGLE_COLUMNS",
+    "BILATERAL_ANGLE_COLUMNS",
+    "BILATERAL_DISPLACEMENT_COLUMNS",
+    "SIDE_COLOURS",
+    "plot_bilateral_angles",
     "COP_MIN_FORCE_N",
     "DISPLACEMENT_COLUMNS",
     "FORCE_EXTENSIONS",

@@ -31,6 +31,19 @@ Per trial (:func:`write_trial_outputs`):
     max_constraint_residual, marker_rms_mm (overall, ``per_marker``, ``per_segment``),
     solve_seconds, compile_seconds, the calibration and the trial's gaps.
 
+Both limbs (a model of :func:`gojax.model.bilateral_model`, ``side`` "both"):
+``angles.csv`` has :data:`BILATERAL_ANGLE_COLUMNS`: per side (``right_``, then ``left_``) the nine
+joint angles, the pelvis angles ``pelvis_tilt``, ``pelvis_obliquity``, ``pelvis_rotation`` and the
+``foot_progression`` angle (degrees, :mod:`gojax.kinematics._pelvis`); ``displacements.csv`` has
+:data:`BILATERAL_DISPLACEMENT_COLUMNS` (``right_knee_LM`` ...); together they are every column of
+:meth:`gojax.JointKinematics.table`. ``kinematics.mot`` has the names above with the suffix ``_r``
+or ``_l`` for each side (``hip_flexion_r`` ... ``hip_flexion_l`` ..., ``pelvis_tilt_r``,
+``foot_progression_l``, ``knee_LM_r``: the pelvis and foot progression columns keep gojax's names,
+being per side), ``q.npz`` the seven segments, ``angles.png`` both sides on the same panels
+(right green, left red) with a pelvis row above the hip, knee and ankle rows, and
+``summary.json`` ``"side": "both"``, ``joint_models`` (per side) and ``marker_rms_mm_per_side``
+(each limb's foot, shank, thigh and pelvis markers, as a single-limb solve's ``marker_rms_mm``).
+
 Frames that did not converge (or could not be solved: too few markers) are kept as rows,
 with empty cells (CSV) or NaN (``.mot``, ``q.npz``: their q, constraint and marker residuals
 too, so that no diverged iterate is mistaken for a result), and listed in ``summary.json``
@@ -49,9 +62,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..kinematics import joint_kinematics
-from ..model import segment_marker_rms
+from ..kinematics import PELVIS_ANGLE_NAMES, joint_kinematics
+from ..model import is_bilateral, limb_indices, segment_marker_rms
 from ..solver import IMPLAUSIBLE, NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS
+from ._figures import _ranges, plot_angles, plot_bilateral_angles
 
 #: Result codes whose frames have a solution (kept in the files): converged, and converged with an
 #: implausible fit (:func:`gojax.check_fit`; flagged, not hidden).
@@ -59,10 +73,13 @@ SOLVED_CODES = (SUCCESS, IMPLAUSIBLE)
 
 __all__ = [
     "ANGLE_COLUMNS",
+    "BILATERAL_ANGLE_COLUMNS",
+    "BILATERAL_DISPLACEMENT_COLUMNS",
     "DISPLACEMENT_COLUMNS",
     "OUTCOME_KEYS",
     "mask_unconverged",
     "plot_angles",
+    "plot_bilateral_angles",
     "summarise",
     "write_csv",
     "write_mot",
@@ -71,6 +88,12 @@ __all__ = [
 
 ANGLE_COLUMNS = tuple(f"{j}_{a}" for j in ("hip", "knee", "ankle") for a in ("FE", "AA", "IER"))
 DISPLACEMENT_COLUMNS = tuple(f"{j}_{d}" for j in ("knee", "ankle", "hip") for d in ("LM", "AP", "PD"))
+_LIMB_ANGLES = ANGLE_COLUMNS + tuple(f"pelvis_{n}" for n in PELVIS_ANGLE_NAMES) + ("foot_progression",)
+#: ``angles.csv``'s columns for both limbs (degrees): per side, the joint angles, the pelvis angles
+#: and the foot progression angle.
+BILATERAL_ANGLE_COLUMNS = tuple(f"{s}_{c}" for s in ("right", "left") for c in _LIMB_ANGLES)
+#: ``displacements.csv``'s columns for both limbs (mm).
+BILATERAL_DISPLACEMENT_COLUMNS = tuple(f"{s}_{c}" for s in ("right", "left") for c in DISPLACEMENT_COLUMNS)
 
 _MOT_ANGLES = {
     "hip_FE": ("hip_flexion", 1.0),
@@ -157,107 +180,31 @@ def write_mot(path, time, columns: dict, name: str = "gojax", in_degrees: bool =
     return path
 
 
-def _tables(kin, ok):
-    cols = kin.table(("hip", "knee", "ankle"))
-    angles, disps = {}, {}
-    for c in ANGLE_COLUMNS:
-        v = np.asarray(cols.get(c, np.full(ok.shape, np.nan)), float).copy()
-        v[~ok] = np.nan
-        angles[c] = v
-    for c in DISPLACEMENT_COLUMNS:
-        v = np.asarray(cols.get(c, np.full(ok.shape, np.nan)), float).copy()
-        v[~ok] = np.nan
-        disps[c] = v
-    return angles, disps
-
-
-#: The titles of the nine panels of :func:`plot_angles`, per joint: FE, AA, IER.
-_PANEL_NAMES = {
-    "hip": ("flexion (+) / extension", "adduction (+) / abduction", "internal (+) / external rotation"),
-    "knee": ("flexion (+) / extension", "adduction (+) / abduction", "internal (+) / external rotation"),
-    "ankle": ("dorsiflexion (+) / plantarflexion", "inversion (+) / eversion", "internal (+) / external rotation"),
-}
-
-
-def _missing_spans(t, missing) -> list:
-    """``[(x0, x1), ...]``: the time spans (s) of the runs of ``missing`` frames, each from halfway
-    to the previous frame to halfway to the next one (the trial's ends for runs at its ends)."""
-    n = len(t)
-    spans = []
-    for a, b in _ranges(np.flatnonzero(missing)):
-        x0 = 0.5 * (t[a - 1] + t[a]) if a > 0 else t[a]
-        x1 = 0.5 * (t[b] + t[b + 1]) if b < n - 1 else t[b]
-        spans.append((float(x0), float(x1)))
-    return spans
-
-
-def plot_angles(path, time, angles: dict, title: str = "", label: str = "gojax") -> Path:
-    """A 3x3 figure of the joint angles (rows hip, knee, ankle; columns FE, AA, IER), PNG.
-
-    ``time`` in s, ``angles`` maps ``hip_FE`` ... ``ankle_IER`` to degrees (NaN where not
-    solved: grey bands). An angle that varies by less than 2 deg (locked by the joint model) is
-    drawn flat on a 4 deg range. Drawn on matplotlib's Agg canvas without pyplot: no backend
-    or global matplotlib state is changed."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.collections import PolyCollection
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(13, 9))
-    FigureCanvasAgg(fig)
-    # fixed margins: constrained_layout draws the figure several times over
-    fig.subplots_adjust(left=0.055, right=0.99, bottom=0.06, top=0.93 if title else 0.96, wspace=0.2, hspace=0.22)
-    axes = fig.subplots(3, 3, sharex=True)
-    t = np.asarray(time, float)
-    for r, j in enumerate(("hip", "knee", "ankle")):
-        for c, a in enumerate(("FE", "AA", "IER")):
-            ax = axes[r, c]
-            y = np.asarray(angles[f"{j}_{a}"], float)
-            # snap=False: a flat line is not rounded to whole pixels, where rounding noise would make it jump
-            ax.plot(t, y, lw=1.5, label=label, snap=False)
-            finite = np.isfinite(y)
-            if finite.any() and not finite.all():  # one artist per panel for every unsolved run
-                bands = [[(x0, 0.0), (x0, 1.0), (x1, 1.0), (x1, 0.0)] for x0, x1 in _missing_spans(t, ~finite)]
-                ax.add_collection(
-                    PolyCollection(
-                        bands,
-                        transform=ax.get_xaxis_transform(),
-                        facecolors="0.85",
-                        edgecolors="none",
-                        label="not solved",
-                    ),
-                    autolim=False,
-                )
-            ax.ticklabel_format(axis="y", useOffset=False)
-            fin = y[finite]
-            if fin.size and np.ptp(fin) < 2.0:  # a locked angle: show it flat, not its rounding noise
-                mid = 0.5 * (fin.max() + fin.min())
-                ax.set_ylim(mid - 2.0, mid + 2.0)
-            ax.set_title(f"{j} {_PANEL_NAMES[j][c]}", fontsize=9, y=1.0)  # y: no search for a free place
-            ax.set_ylabel("angle (deg)")
-            ax.grid(alpha=0.3)
-            if r == 2:
-                ax.set_xlabel("time (s)")
-            if r == 0 and c == 0:
-                ax.legend(fontsize=8, loc="best")
-    if t.size > 1:  # the whole trial, unsolved ends included (the bands do not widen the limits)
-        lo, hi = float(np.min(t)), float(np.max(t))
-        axes[0, 0].set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
-    if title:
-        fig.suptitle(title)
-    fig.savefig(path, dpi=100)  # 1300 x 900 pixels
-    return Path(path)
-
-
-def _ranges(frames) -> list:
-    """[[start, stop], ...] inclusive runs of consecutive frame indices."""
-    frames = list(map(int, frames))
+def _tables(kin, ok, both: bool = False):
+    """``(angles, displacements)``: the columns of ``angles.csv`` and ``displacements.csv``, NaN
+    where ``ok`` is False (and where ``kin`` lacks a column)."""
+    cols = kin.table() if both else kin.table(("hip", "knee", "ankle"))
+    names = (BILATERAL_ANGLE_COLUMNS, BILATERAL_DISPLACEMENT_COLUMNS) if both else (ANGLE_COLUMNS, DISPLACEMENT_COLUMNS)
     out = []
-    for f in frames:
-        if out and f == out[-1][1] + 1:
-            out[-1][1] = f
-        else:
-            out.append([f, f])
-    return out
+    for columns in names:
+        table = {}
+        for c in columns:
+            v = np.asarray(cols.get(c, np.full(ok.shape, np.nan)), float).copy()
+            v[~ok] = np.nan
+            table[c] = v
+        out.append(table)
+    return tuple(out)
+
+
+def _mot_columns(angles: dict, disps: dict, side: str, prefix: str = "") -> tuple[dict, dict]:
+    """One limb's ``kinematics.mot`` columns (suffix ``_r`` or ``_l``), ``(angles, displacements)``,
+    from the ``angles.csv`` and ``displacements.csv`` columns named ``prefix + "hip_FE"`` ...:
+    OpenSim's names and signs for the joint angles (degrees), then the pelvis and foot progression
+    angles where ``angles`` has them; the displacements in metres."""
+    s = "r" if side == "right" else "l"
+    mot = {f"{_MOT_ANGLES[c][0]}_{s}": _MOT_ANGLES[c][1] * angles[prefix + c] for c in ANGLE_COLUMNS}
+    mot.update({f"{c}_{s}": angles[prefix + c] for c in _LIMB_ANGLES[len(ANGLE_COLUMNS) :] if prefix + c in angles})
+    return mot, {f"{c}_{s}": 1e-3 * disps[prefix + c] for c in DISPLACEMENT_COLUMNS}
 
 
 def _num(x):
@@ -339,6 +286,16 @@ def summarise(
         "staged_solve": None if timing is None else bool(timing.staged),
         "fallback_frames": None if timing is None else int(timing.fallback_frames),
     }
+    if is_bilateral(model):
+        out["joint_models"] = dict(model.joint_models)
+        seg = np.asarray(model.marker_segment, int)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            out["marker_rms_mm_per_side"] = {
+                side: _num(1e3 * np.sqrt(np.nanmean(x**2))) if np.isfinite(x).any() else None
+                for side in ("right", "left")
+                for x in [mr[:, np.isin(seg, limb_indices(model, side))]]
+            }
     if gaps is not None:
         out["gaps"] = {
             "frames_with_missing_markers": gaps["frames_with_missing_markers"],
@@ -348,11 +305,19 @@ def summarise(
         }
     if calibration is not None:
         out["calibration"] = calibration.info()
-        ms = getattr(calibration, "markerset", None)
-        if getattr(ms, "roles", None):  # how the labels were read: label -> role, and the labels not used
-            out["calibration"]["protocol"] = ms.protocol
-            out["calibration"]["marker_roles"] = dict(ms.roles)
-            out["calibration"]["labels_not_used"] = dict(ms.ignored)
+        sets = [c.markerset for c in getattr(calibration, "sides", {}).values()] or [
+            getattr(calibration, "markerset", None)
+        ]
+        if all(getattr(ms, "roles", None) for ms in sets):  # how the labels were read: label -> role, the rest
+            roles = {lab: r for ms in sets for lab, r in ms.roles.items()}
+            out["calibration"]["protocol"] = sets[0].protocol
+            out["calibration"]["marker_roles"] = roles
+            # a label one limb does not use (the other limb's markers) is used when the other limb reads it
+            out["calibration"]["labels_not_used"] = {
+                lab: why
+                for lab, why in sets[0].ignored.items()
+                if lab not in roles and all(lab in ms.ignored for ms in sets)
+            }
     if extra:
         out.update(extra)
     return out
@@ -373,7 +338,8 @@ def write_trial_outputs(
     res = np.asarray(sol.result)
     ok = np.isin(res, SOLVED_CODES)
     time = np.asarray(trial.time, float)
-    angles, disps = _tables(kin, ok)
+    both = is_bilateral(model)
+    angles, disps = _tables(kin, ok, both)
     paths = {}
     paths["angles.csv"] = write_csv(out / "angles.csv", time, angles)
     paths["displacements.csv"] = write_csv(out / "displacements.csv", time, disps)
@@ -403,18 +369,20 @@ def write_trial_outputs(
         segment_names=np.array(model.segment_names),
     )
     paths["q.npz"] = out / "q.npz"
-    s = "r" if model.side == "right" else "l"
-    mot = {f"{_MOT_ANGLES[c][0]}_{s}": _MOT_ANGLES[c][1] * angles[c] for c in ANGLE_COLUMNS}
-    mot.update({f"{c}_{s}": 1e-3 * disps[c] for c in DISPLACEMENT_COLUMNS})
+    limbs = [(side, f"{side}_") for side in ("right", "left")] if both else [(model.side, "")]
+    columns = [_mot_columns(angles, disps, side, prefix) for side, prefix in limbs]
+    mot = {k: v for a, _ in columns for k, v in a.items()}  # the angles of each side, then the displacements
+    mot.update({k: v for _, d in columns for k, v in d.items()})
     paths["kinematics.mot"] = write_mot(
         out / "kinematics.mot", time, mot, name=f"gojax {model.joint_model} {getattr(trial, 'name', '')}"
     )
     if plot:
-        paths["angles.png"] = plot_angles(
+        limb = "both limbs" if both else f"{model.side} limb"
+        paths["angles.png"] = (plot_bilateral_angles if both else plot_angles)(
             out / "angles.png",
             time,
             angles,
-            title=f"{getattr(trial, 'name', '')}: {model.joint_model} model, {model.side} limb",
+            title=f"{getattr(trial, 'name', '')}: {model.joint_model} model, {limb}",
             label=f"gojax {model.joint_model}",
         )
     if summary is not None:

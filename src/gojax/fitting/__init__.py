@@ -10,7 +10,8 @@ solver's iterations.
 - :func:`fit_mechanism`: the fit, on marker trials (``loss="markers"``: the weighted
   squared marker residuals of the whole-trial solve, mm^2) or on a reference passive path
   (a :class:`PathTarget`: JCS angles in degrees and displacements in mm of another
-  mechanism, say); returns the fitted model and a :class:`FitHistory`;
+  mechanism, say); returns the fitted model and a :class:`FitHistory`. A model of both limbs
+  (:func:`gojax.model.bilateral_model`) names its mechanisms with their side: ``"right_knee"``;
 - :func:`fit_mechanism_files`: the same from a static and dynamic trial files, writing
   JSON results and a figure (``gojax fit``);
 - :func:`parametrisation`, :class:`Parametrisation`, :func:`resolve_params`: the scaled

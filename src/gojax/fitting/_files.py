@@ -40,12 +40,15 @@ def fit_mechanism_files(
         trials: one or more dynamic trials (paths or Trials), rotated to the laboratory
             frame of :func:`gojax.subject.load_standard` and their labels matched to the
             model's.
-        model: joint model string (ankle, knee, hip), e.g. "PPS" or "SPS".
-        params: constants to fit (see :func:`resolve_params`).
+        model: joint model string (ankle, knee, hip), e.g. "PPS" or "SPS" (for
+            ``side="both"`` also ``{"right": ..., "left": ...}``).
+        params: constants to fit (see :func:`resolve_params`; with ``side="both"`` the joints
+            carry their side: ``("right_knee",)``).
         out: output folder (created): ``constants.json`` (fitted constants in mm,
             before / after / prior), ``residuals.json`` (marker RMS before and after, per
             trial), ``history.json`` (everything), ``loss_history.png`` (figure).
-        side: "right" or "left".
+        side: "right", "left" or "both" (one model of both limbs,
+            :func:`gojax.calibrate_static` with ``side="both"``).
         steps, regularisation, solver, initial, progress: as :func:`fit_mechanism`.
         markerset: the marker set of the static calibration (:func:`gojax.subject.calibrate_static`).
 

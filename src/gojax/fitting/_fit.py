@@ -51,7 +51,10 @@ def fit_mechanism(
         trials: for ``loss="markers"``: a :class:`~gojax.Trial` or ``[F, M, 3]`` marker
             array (metres), or a list of them; ignored for a :class:`PathTarget`.
         params: what to fit (see :func:`resolve_params`): ``("knee",)``,
-            ``("knee.ACL_length", "knee.PCL")``, ``("ankle",)``, ``"knee.*_length"``...
+            ``("knee.ACL_length", "knee.PCL")``, ``("ankle",)``, ``"knee.*_length"``...; for a
+            model of both limbs (:func:`gojax.model.bilateral_model`) the joints carry their
+            side: ``("right_knee",)``, ``"left_knee.ACL_length"``. Every frame is then one
+            solve of both limbs, so fitting one limb's constants moves the shared pelvis too.
         loss: ``"markers"`` (mean over frames of the weighted squared marker residuals,
             mm^2) or a :class:`PathTarget` (passive path against a reference motion).
         regularisation: lambda of ``lambda * sum(((value - prior) / scale)^2)`` (scale 1 mm,

@@ -6,8 +6,10 @@ A fit moves a flat vector ``p`` of scaled parameters (every unit about one milli
 its own parameters that stays physically valid whatever ``p`` is:
 
 * a point (sphere centre, plane point, ligament attachment, spherical-joint centre) is
-  ``start + b tanh(p / b)`` (mm), ``b = bound_mm * shank length / 0.40 m``: it stays within
-  ``b`` of its starting value in each coordinate, inside its segment;
+  ``start + b tanh(p / b)`` (mm), ``b = bound_mm * shank length / 0.40 m`` (the shank of the
+  fitted mechanisms' limb; the mean of both shanks when a model of both limbs has mechanisms
+  of both sides fitted): it stays within ``b`` of its starting value in each coordinate, inside
+  its segment;
 * a length or radius is ``start * exp(p / start)``: always > 0 (one unit of ``p`` is 1 mm
   near the start);
 * a unit normal is ``normalise(start + NORMAL_UNIT * (p1 t1 + p2 t2))`` with ``t1, t2``
@@ -27,7 +29,7 @@ import numpy as np
 
 from .._config import float64
 from .._errors import FittingError
-from ..model import REFERENCE_SHANK_LENGTH, SHANK, Model, mechanism_constants, with_mechanism_constants
+from ..model import REFERENCE_SHANK_LENGTH, Model, is_bilateral, mechanism_constants, with_mechanism_constants
 
 __all__ = ["NORMAL_UNIT", "Parametrisation", "parametrisation", "resolve_params", "tangents"]
 
@@ -52,7 +54,8 @@ _AXES = ("x", "y", "z")
 
 @dataclass(frozen=True)
 class Constant:
-    """One fitted constant: ``joint`` ("knee", "ankle") and ``name`` ("ACL_origin")."""
+    """One fitted constant: ``joint`` ("knee", "ankle"; "right_knee" ... in a model of both
+    limbs) and ``name`` ("ACL_origin")."""
 
     joint: str
     name: str
@@ -90,7 +93,9 @@ def resolve_params(model: Model, params) -> tuple[str, ...]:
     Each entry is a whole mechanism (``"knee"``, ``"ankle"``), a single constant
     (``"knee.ACL_length"``), an element (``"knee.ACL"``: its origin, insertion and
     length; ``"knee.medial"``: a contact's centre, point, normal and radius) or a glob
-    (``"knee.*_length"``). Names are those of :func:`gojax.model.mechanism_constants`.
+    (``"knee.*_length"``). Names are those of :func:`gojax.model.mechanism_constants`. In a
+    model of both limbs (:func:`gojax.model.bilateral_model`) a joint is named with its side:
+    ``"right_knee"``, ``"left_knee.ACL_length"``.
 
     Raises:
         FittingError: an entry that names no joint, a joint that is not a parallel
@@ -103,7 +108,13 @@ def resolve_params(model: Model, params) -> tuple[str, ...]:
     for entry in params:
         joint, _, pattern = str(entry).partition(".")
         if joint not in model.joint_names:
-            raise FittingError(f"model has no joint {joint!r}; it has {model.joint_names}")
+            sided = [f"{s}_{joint}" for s in ("right", "left") if f"{s}_{joint}" in model.joint_names]
+            hint = (
+                f": this model has both limbs, name the side ({' or '.join(repr(x) for x in sided)})"
+                if is_bilateral(model) and sided
+                else ""
+            )
+            raise FittingError(f"model has no joint {joint!r}{hint}; it has {model.joint_names}")
         if joint not in _p_joints(model):
             raise FittingError(
                 f"the {joint} of this model is a {model.joint(joint).kind} joint: only parallel mechanisms (P) have "
@@ -234,6 +245,23 @@ class Parametrisation(eqx.Module):
         }
 
 
+def _shank_length(model: Model, joints) -> float:
+    """Length (m) of the shank of the limb whose mechanisms ``joints`` are (the shank among each
+    joint's two segments: the knee's distal, the ankle's proximal); the mean over the limbs when
+    ``joints`` span both limbs of a bilateral model."""
+    shanks = set()
+    for name in joints:
+        j = model.joint(name)
+        seg = [s for s in (j.proximal, j.distal) if model.kind_of(s) == "shank"]
+        if not seg:
+            raise FittingError(
+                f"the {name} links no shank ({model.segment_names[j.proximal]}, "
+                f"{model.segment_names[j.distal]}): its constants have no scale"
+            )
+        shanks.add(seg[0])
+    return float(np.mean([float(model.length[s]) for s in sorted(shanks)]))
+
+
 @float64
 def parametrisation(
     model: Model, params=("knee",), prior: Model | None = None, bound_mm: float = 20.0
@@ -268,7 +296,7 @@ def parametrisation(
         start.append(jnp.asarray(v0))
         pri.append(jnp.asarray(np.asarray(prior_own[c.joint][c.name], float)))
         tang.append(jnp.asarray(tangents(v0) if c.kind == "normal" else np.zeros((2, 3))))
-    scale = float(model.length[SHANK]) / REFERENCE_SHANK_LENGTH
+    scale = _shank_length(model, {c.joint for c in consts}) / REFERENCE_SHANK_LENGTH
     return Parametrisation(
         consts=consts, start=tuple(start), prior=tuple(pri), tangent=tuple(tang), bound=jnp.asarray(bound_mm * scale)
     )

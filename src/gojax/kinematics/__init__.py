@@ -1,5 +1,6 @@
-"""Joint coordinate systems, joint angles and displacements, passive paths of mechanisms."""
+"""Joint coordinate systems, joint angles and displacements, passive paths of mechanisms, gait events."""
 
+from ._events import CYCLE_PERCENT, SOURCES, GaitCycle, GaitEvents, cycle_curves, gait_events
 from ._jcs import (
     ANGLE_NAMES,
     DISPLACEMENT_NAMES,
@@ -17,8 +18,18 @@ from ._passive import (
     relative_motion_jacobian,
 )
 from ._pelvis import MIN_TRAVEL_M, PELVIS_ANGLE_NAMES, foot_progression, pelvis_angles, progression_frame
+from ._plate_events import COP_MAX_DISTANCE_M, PLATE_THRESHOLD_N, plate_contacts
 
 __all__ = [
+    "GaitEvents",
+    "GaitCycle",
+    "gait_events",
+    "cycle_curves",
+    "plate_contacts",
+    "CYCLE_PERCENT",
+    "PLATE_THRESHOLD_N",
+    "COP_MAX_DISTANCE_M",
+    "SOURCES",
     "pelvis_angles",
     "foot_progression",
     "progression_frame",

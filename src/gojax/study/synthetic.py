@@ -7,13 +7,20 @@ kinematics of the chosen joint model, so the true natural coordinates satisfy th
 model's constraints exactly. Markers may carry white noise and a soft-tissue
 artefact (smooth, moving with the segment, driven by the joint angles).
 
+``side="both"``: both lower limbs on one pelvis (:func:`gojax.model.bilateral_model`, seven
+segments). The right limb, its markers, its noise and its artefact are those of ``side="right"``
+with the same arguments (to the bit); the left limb is the mirrored subject, its hip, knee and
+ankle moving along the same curves half a gait cycle later (phase + 0.5), attached to the right
+limb's pelvis (the pelvis moves once, along the right limb's phase).
+
 This is the package's own data, for tests and for ``gojax demo``.
 """
 
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import jax.numpy as jnp
 import numpy as np
@@ -22,7 +29,9 @@ from .._config import float64
 from .._errors import InputError
 from ..data import Trial
 from ..geometry import _natural as natural
+from ..kinematics._jcs import joint_kinematics
 from ..kinematics._passive import path_transforms
+from ..model._bilateral import LEFT_LIMB, RIGHT_LIMB, bilateral_model
 from ..model._joint_models import JOINT_MODELS, build_joints, parse_joint_model
 from ..model._model import FOOT, PELVIS, SHANK, THIGH, Model
 from ..subject import DELP_SUBTALAR_AXIS, harrington_hip_centres
@@ -35,14 +44,30 @@ class Truth:
     """The true motion of a synthetic trial.
 
     Attributes:
-        q: ``[F, 4, 12]`` true natural coordinates (foot, shank, thigh, pelvis).
-        markers: ``[F, M, 3]`` marker positions on the bones, before noise and artefact (m).
-        drivers: the joint-angle curves that generated the motion (degrees), by name.
+        q: ``[F, S, 12]`` true natural coordinates in the model's segment order: ``S = 4`` (foot,
+            shank, thigh, pelvis) for one limb, ``S = 7`` for both
+            (:data:`gojax.model.BILATERAL_SEGMENTS`).
+        markers: ``[F, M, 3]`` marker positions on the bones, before noise and artefact (m),
+            in the trial's label order.
+        drivers: the joint-angle curves that generated the motion (degrees), by name:
+            ``"hip_FE"`` ... ``"pelvis_tilt"`` for one limb; for both limbs ``"right_hip_FE"``,
+            ``"left_hip_FE"`` ... and the pelvis's ``"pelvis_tilt"`` ... (one pelvis).
+        model: the generating model (the ``model`` that :func:`walking_trial` returns).
     """
 
     q: np.ndarray
     markers: np.ndarray
     drivers: dict
+    model: Model | None = field(default=None, repr=False, compare=False)
+
+    @functools.cached_property
+    def angles(self) -> dict:
+        """The true joint kinematics, ``gj.joint_kinematics(model, q).table()``: columns ``[F]`` of
+        JCS angles (deg; ``"knee_FE"`` ..., ``"right_knee_FE"`` ... for both limbs), displacements
+        (mm), pelvis and foot progression angles (deg). Computed on first use (host numpy)."""
+        if self.model is None:
+            raise InputError("this Truth has no model: pass model= to compute its joint kinematics")
+        return joint_kinematics(self.model, self.q).table()
 
 
 # --------------------------------------------------------------------------- reference subject (right, metres)
@@ -178,49 +203,74 @@ def _compose(parent, local):
     return Rp @ Rl, np.einsum("fij,fj->fi", Rp, tl) + tp
 
 
-def _stage(progress, joint):
-    """``progress(f"{joint} passive path", done, total)`` as a ``(done, total)`` callback, or None."""
-    return None if progress is None else (lambda done, total: progress(f"{joint} passive path", done, total))
+def _stage(progress, label):
+    """``progress(f"{label} passive path", done, total)`` as a ``(done, total)`` callback, or None."""
+    return None if progress is None else (lambda done, total: progress(f"{label} passive path", done, total))
 
 
-def _motion(model, kinds, q_ref, hjc, n_frames, rate, cadence_hz, progress=None):
-    F = n_frames
-    t = np.arange(F) / rate
-    phase = (t * cadence_hz) % 1.0
-    c = _gait_curves(phase)
+def _pelvis_motion(phase, c):
+    """The pelvis's transform (R [F,3,3], t [F,3]): treadmill walking, small oscillations."""
     d2r = np.deg2rad
     X, Y, Z = np.eye(3)
-    # pelvis: treadmill walking, small oscillations
     Rp = _rot(Y, d2r(c["pelvis_rotation"])) @ _rot(X, d2r(c["pelvis_obliquity"])) @ _rot(Z, d2r(c["pelvis_tilt"]))
     tp = np.stack(
         [0.02 * np.sin(2 * np.pi * phase), 0.015 * np.cos(4 * np.pi * phase), 0.01 * np.sin(2 * np.pi * phase)], -1
     )
-    pelvis = (Rp, tp)
+    return Rp, tp
+
+
+def _leg_locals(model, kinds, q_ref, hjc, c, progress=None, prefix=""):
+    """The local transforms of the right limb's hip, knee and ankle (each acting on reference
+    laboratory coordinates) at the joint-angle curves ``c``; ``model`` is the right single-limb
+    model (its P mechanisms' passive paths)."""
+    d2r = np.deg2rad
+    X, Y, Z = np.eye(3)
     # hip (S): ZXY about the pelvis axes at the hip centre
-    thigh = _compose(
-        pelvis, _about(hjc, _rot(Z, d2r(c["hip_FE"])) @ _rot(X, d2r(c["hip_AA"])) @ _rot(Y, d2r(c["hip_IER"])))
-    )
+    hip = _about(hjc, _rot(Z, d2r(c["hip_FE"])) @ _rot(X, d2r(c["hip_AA"])) @ _rot(Y, d2r(c["hip_IER"])))
     kjc, w_knee = q_ref[THIGH, 6:9], q_ref[THIGH, 9:12]
     knee = kinds["knee"]
     if knee == "H":
-        local = _about(kjc, _rot(w_knee, d2r(-c["knee_FE"])))
+        knee_local = _about(kjc, _rot(w_knee, d2r(-c["knee_FE"])))
     elif knee == "S":
-        local = _about(kjc, _rot(w_knee, d2r(-c["knee_FE"])) @ _rot(X, d2r(c["knee_AA"])) @ _rot(Y, d2r(c["knee_IER"])))
+        knee_local = _about(
+            kjc, _rot(w_knee, d2r(-c["knee_FE"])) @ _rot(X, d2r(c["knee_AA"])) @ _rot(Y, d2r(c["knee_IER"]))
+        )
     else:  # a mechanism: its passive path at the driving flexion
-        local = path_transforms(model, "knee", q_ref, c["knee_FE"], progress=_stage(progress, "knee"))
-    shank = _compose(thigh, local)
+        knee_local = path_transforms(model, "knee", q_ref, c["knee_FE"], progress=_stage(progress, prefix + "knee"))
     ajc, w_ankle = q_ref[SHANK, 6:9], q_ref[SHANK, 9:12]
     ankle = kinds["ankle"]
     if ankle == "U":
-        local = _about(ajc, _rot(w_ankle, d2r(c["ankle_FE"])) @ _rot(_SUBTALAR, d2r(c["ankle_inversion"])))
+        ankle_local = _about(ajc, _rot(w_ankle, d2r(c["ankle_FE"])) @ _rot(_SUBTALAR, d2r(c["ankle_inversion"])))
     elif ankle == "S":
-        local = _about(
+        ankle_local = _about(
             ajc, _rot(w_ankle, d2r(c["ankle_FE"])) @ _rot(X, d2r(c["ankle_inversion"])) @ _rot(Y, d2r(c["ankle_IER"]))
         )
     else:
-        local = path_transforms(model, "ankle", q_ref, c["ankle_FE"], progress=_stage(progress, "ankle"))
-    foot = _compose(shank, local)
-    return {PELVIS: pelvis, THIGH: thigh, SHANK: shank, FOOT: foot}, c
+        ankle_local = path_transforms(model, "ankle", q_ref, c["ankle_FE"], progress=_stage(progress, prefix + "ankle"))
+    return hip, knee_local, ankle_local
+
+
+def _chain(pelvis, locals_):
+    """``{segment: (R, t)}`` of the limb whose hip, knee and ankle local transforms are ``locals_``."""
+    thigh = _compose(pelvis, locals_[0])
+    shank = _compose(thigh, locals_[1])
+    foot = _compose(shank, locals_[2])
+    return {PELVIS: pelvis, THIGH: thigh, SHANK: shank, FOOT: foot}
+
+
+def _mirrored(local):
+    """A local transform mirrored through the sagittal plane (Z -> -Z): ``M R M``, ``M t``."""
+    R, t = local
+    m = np.array([1.0, 1.0, -1.0])
+    return R * m[:, None] * m[None, :], t * m
+
+
+def _motion(model, kinds, q_ref, hjc, n_frames, rate, cadence_hz, progress=None):
+    t = np.arange(n_frames) / rate
+    phase = (t * cadence_hz) % 1.0
+    c = _gait_curves(phase)
+    locals_ = _leg_locals(model, kinds, q_ref, hjc, c, progress)
+    return _chain(_pelvis_motion(phase, c), locals_), c
 
 
 def _build_model(joints, q_ref, hjc, lm, labels, seg_of, side):
@@ -283,19 +333,72 @@ def _left_subject(lm, q_ref, hjc, labels, seg_of):
     return lm_l, _mirror_q(q_ref), hjc * m, [ren(k) for k in labels], {ren(k): s for k, s in seg_of.items()}
 
 
-@functools.lru_cache(maxsize=32)
-def subject_model(joints: str = "SSS", side: str = "right") -> Model:
-    """The synthetic subject's model with the given joint model (no motion generated)."""
+def _check_side(side):
+    if side not in ("right", "left", "both"):
+        raise InputError(f"side must be 'right', 'left' or 'both', got {side!r}")
+
+
+def _per_side(joints) -> dict:
+    """``{"right": ..., "left": ...}`` from one joint model for both limbs or a mapping with those keys."""
+    if not (isinstance(joints, Mapping) and set(joints) & {"right", "left"}):
+        return {"right": joints, "left": joints}
+    if set(joints) != {"right", "left"}:
+        raise InputError(f"joints for both limbs: one joint model or keys 'right' and 'left', got {sorted(joints)}")
+    return dict(joints)
+
+
+def _limb_subject(side):
+    """``(landmarks, q_ref [4, 12], hip centre, labels, segment of each label)`` of one limb."""
     lm, q_ref, hjc = reference_subject()
     labels, seg_of = _labels_and_segments()
     if side == "left":
-        lm, q_ref, hjc, labels, seg_of = _left_subject(lm, q_ref, hjc, labels, seg_of)
+        return _left_subject(lm, q_ref, hjc, labels, seg_of)
+    return lm, q_ref, hjc, labels, seg_of
+
+
+@functools.lru_cache(maxsize=32)
+def _cached_model(joints: str, side: str) -> Model:
+    if side == "both":
+        return bilateral_model(_cached_model(joints, "right"), _cached_model(joints, "left"))
+    lm, q_ref, hjc, labels, seg_of = _limb_subject(side)
     return _build_model(joints, q_ref, hjc, lm, labels, seg_of, side)
+
+
+def subject_model(joints="SSS", side: str = "right") -> Model:
+    """The synthetic subject's model with the given joint model (no motion generated).
+
+    ``side``: "right", "left" (the mirrored subject) or "both" (one pelvis and both limbs,
+    :func:`gojax.model.bilateral_model` of the right and left models; ``joints`` then is one
+    joint model for both limbs or ``{"right": ..., "left": ...}``). Models of a joint-model
+    string are built once and cached."""
+    _check_side(side)
+    if side == "both":
+        per = _per_side(joints)
+        if all(isinstance(v, str) for v in per.values()) and per["right"] == per["left"]:
+            return _cached_model(per["right"], "both")
+        return bilateral_model(subject_model(per["right"], "right"), subject_model(per["left"], "left"))
+    if isinstance(joints, str):
+        return _cached_model(joints, side)
+    lm, q_ref, hjc, labels, seg_of = _limb_subject(side)
+    return _build_model(joints, q_ref, hjc, lm, labels, seg_of, side)
+
+
+def _limb_markers(transforms, lm, labels, seg_of, sta_local):
+    """``(clean, with artefact)`` marker positions ``[F, M, 3]`` of one limb's labels."""
+    Rt = [transforms[seg_of[k]] for k in labels]
+    clean = np.stack([np.einsum("fij,j->fi", R, lm[k]) + t for (R, t), k in zip(Rt, labels)], axis=1)
+    sta = np.stack([np.einsum("fij,fj->fi", R, sta_local[:, j]) for j, (R, _) in enumerate(Rt)], axis=1)
+    return clean, clean + sta
+
+
+def _limb_q(transforms, q_ref):
+    """``[F, 4, 12]`` one limb's natural coordinates (foot, shank, thigh, pelvis)."""
+    return np.stack([_pose(*transforms[s], q_ref[s]) for s in (FOOT, SHANK, THIGH, PELVIS)], axis=1)
 
 
 @float64
 def walking_trial(
-    joints: str = "SSS",
+    joints="SSS",
     n_frames: int = 1000,
     side: str = "right",
     noise_mm: float = 0.0,
@@ -309,9 +412,11 @@ def walking_trial(
 
     Args:
         joints: model string, ankle-knee-hip (one of :data:`JOINT_MODELS`), or a mapping
-            (see :func:`gojax.parse_joint_model`).
+            (see :func:`gojax.parse_joint_model`); for ``side="both"`` also
+            ``{"right": ..., "left": ...}``.
         n_frames: number of frames.
-        side: "right" or "left" (a mirrored subject).
+        side: "right", "left" (a mirrored subject) or "both" (both limbs on one pelvis, the
+            left half a gait cycle after the right; see the module docstring).
         noise_mm: standard deviation of white noise on each marker coordinate (mm).
         sta_mm: peak soft-tissue-artefact displacement of thigh markers (mm; other
             segments get a fraction of it).
@@ -319,51 +424,75 @@ def walking_trial(
         rate: sampling rate (Hz).
         cadence_hz: gait cycles per second.
         progress: optional ``progress(stage, done, total)``, called as the passive paths of
-            the P mechanisms are solved (``stage`` e.g. ``"knee passive path"``, ``done`` and
-            ``total`` in frames; they are solved in chunks of :data:`gojax.kinematics.PATH_CHUNK`
-            frames with one compiled program for any ``n_frames``, interruptible between chunks).
+            the P mechanisms are solved (``stage`` e.g. ``"knee passive path"``, ``"left knee
+            passive path"`` for the left limb of ``side="both"``; ``done`` and ``total`` in
+            frames; they are solved in chunks of :data:`gojax.kinematics.PATH_CHUNK` frames with
+            one compiled program for any ``n_frames``, interruptible between chunks).
 
     Returns:
-        ``(model, trial, truth)``: the generating model (built from the reference pose),
-        a :class:`~gojax.Trial` of markers in metres, and the :class:`Truth`.
+        ``(model, trial, truth)``: the generating model (built from the reference pose; the
+        seven-segment model for ``side="both"``), a :class:`~gojax.Trial` of markers in metres,
+        and the :class:`Truth` (``truth.q`` in the model's segment order, ``truth.angles`` the
+        true joint kinematics).
     """
-    kinds = parse_joint_model(joints)
-    if side not in ("right", "left"):
-        raise InputError(f"side must be 'right' or 'left', got {side!r}")
+    _check_side(side)
     if n_frames < 1:
         raise InputError("n_frames must be >= 1")
-    lm, q_ref, hjc = reference_subject()
-    labels, seg_of = _labels_and_segments()
-    right_model = (
-        subject_model(joints, "right")
-        if isinstance(joints, str)
-        else _build_model(joints, q_ref, hjc, lm, labels, seg_of, "right")
-    )
-    transforms, drivers = _motion(right_model, kinds, q_ref, hjc, n_frames, rate, cadence_hz, progress)
-    F = n_frames
-    q_true = np.zeros((F, 4, 12))
-    clean = np.zeros((F, len(labels), 3))
+    per = _per_side(joints) if side == "both" else {"right": joints}
+    kinds = {k: parse_joint_model(v) for k, v in per.items()}
+    lm, q_ref, hjc, labels, seg_of = _limb_subject("right")
+    right_model = subject_model(per["right"], "right")
+    transforms, drivers = _motion(right_model, kinds["right"], q_ref, hjc, n_frames, rate, cadence_hz, progress)
     rng = np.random.default_rng(seed)
     sta_local = _sta(labels, seg_of, drivers, 1e-3 * sta_mm, rng)
-    for s, (R, t) in transforms.items():
-        q_true[:, s] = _pose(R, t, q_ref[s])
-    markers = np.zeros_like(clean)
-    for j, k in enumerate(labels):
-        R, t = transforms[seg_of[k]]
-        clean[:, j] = np.einsum("fij,j->fi", R, lm[k]) + t
-        markers[:, j] = clean[:, j] + np.einsum("fij,fj->fi", R, sta_local[:, j])
+    q_true = _limb_q(transforms, q_ref)
+    clean, markers = _limb_markers(transforms, lm, labels, seg_of, sta_local)
     markers = markers + rng.normal(scale=1e-3 * noise_mm, size=markers.shape)
+    name = f"synthetic {joints} {side}"
+    if side == "both":
+        return _bilateral_trial(
+            per, kinds, (q_true, clean, markers, drivers, transforms), rng, n_frames, noise_mm, sta_mm, rate,
+            cadence_hz, progress, name,
+        )  # fmt: skip
     if side == "left":
         m = np.array([1.0, 1.0, -1.0])
         q_true = _mirror_q(q_true)
         clean, markers = clean * m, markers * m
-        lm_l, q_l, hjc_l, labels, seg_of = _left_subject(lm, q_ref, hjc, labels, seg_of)
-    if side == "right":
-        model = right_model
-    elif isinstance(joints, str):
-        model = subject_model(joints, "left")
-    else:
-        model = _build_model(joints, q_l, hjc_l, lm_l, labels, seg_of, side)
-    trial = Trial(markers=markers, labels=tuple(labels), rate=rate, name=f"synthetic {joints} {side}")
-    truth = Truth(q=q_true, markers=clean, drivers=drivers)
+        labels = _left_subject(lm, q_ref, hjc, labels, seg_of)[3]
+    model = right_model if side == "right" else subject_model(joints, "left")
+    trial = Trial(markers=markers, labels=tuple(labels), rate=rate, name=name)
+    truth = Truth(q=q_true, markers=clean, drivers=drivers, model=model)
+    return model, trial, truth
+
+
+def _bilateral_trial(per, kinds, right, rng, n_frames, noise_mm, sta_mm, rate, cadence_hz, progress, name):
+    """The ``side="both"`` trial: the right limb as ``side="right"`` gives it (``right``: its q,
+    clean and noisy markers, drivers and transforms), then the left limb, mirrored, half a cycle
+    later, on the right limb's pelvis; its artefact and noise drawn after the right limb's."""
+    q_r, clean_r, markers_r, drivers_r, transforms_r = right
+    lm, q_ref, hjc, labels, seg_of = _limb_subject("right")
+    lm_l, q_ref_l, _, labels_l, seg_of_l = _left_subject(lm, q_ref, hjc, labels, seg_of)
+    # the left limb's hip, knee and ankle: the right limb's joints at phase + 0.5, mirrored
+    phase = (np.arange(n_frames) / rate * cadence_hz + 0.5) % 1.0
+    c_l = _gait_curves(phase)
+    mech = subject_model(per["left"], "right")  # the left joint model on a right limb, then mirrored
+    locals_ = _leg_locals(mech, kinds["left"], q_ref, hjc, c_l, progress, prefix="left ")
+    transforms_l = _chain(transforms_r[PELVIS], [_mirrored(x) for x in locals_])
+    leg = [k for k in labels_l if seg_of_l[k] != PELVIS]  # the pelvis markers are the right limb's
+    sta_l = _sta(leg, seg_of_l, c_l, 1e-3 * sta_mm, rng)
+    clean_l, markers_l = _limb_markers(transforms_l, lm_l, leg, seg_of_l, sta_l)
+    markers_l = markers_l + rng.normal(scale=1e-3 * noise_mm, size=markers_l.shape)
+    q_l = _limb_q(transforms_l, q_ref_l)
+    q = np.zeros((n_frames, 7, 12))
+    q[:, list(RIGHT_LIMB)] = q_r
+    q[:, list(LEFT_LIMB[:3])] = q_l[:, :3]
+    legs = [k for k in drivers_r if not k.startswith("pelvis_")]
+    drivers = {k: v for k, v in drivers_r.items() if k.startswith("pelvis_")}
+    drivers.update({f"right_{k}": drivers_r[k] for k in legs})
+    drivers.update({f"left_{k}": c_l[k] for k in legs})
+    model = subject_model(per, "both")
+    trial = Trial(
+        markers=np.concatenate([markers_r, markers_l], axis=1), labels=tuple(labels) + tuple(leg), rate=rate, name=name
+    )
+    truth = Truth(q=q, markers=np.concatenate([clean_r, clean_l], axis=1), drivers=drivers, model=model)
     return model, trial, truth

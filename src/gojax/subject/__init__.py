@@ -11,8 +11,10 @@ X anterior, Y up, Z right (:func:`load_standard`).
 """
 
 from .._errors import MarkerSetError, SubjectError
-from ._bilateral import BilateralCalibration
+from ._bilateral import BilateralCalibration, calibrate_limbs, combined_fit_check, static_limbs
+from ._calibration import build_model, calibrate_static
 from ._detection import detect_markerset, get_markerset, markerset_from_labels
+from ._fit_check import check_fit
 from ._functional import (
     FunctionalAxis,
     FunctionalCentre,
@@ -36,9 +38,9 @@ from ._markersets import (
     protocol_of,
 )
 from ._mechanism_alignment import align_mechanisms
-from ._plausibility import FitCheck, check_fit
+from ._plausibility import FitCheck
 from ._protocols import MARKERSETS, missing_by_model
-from ._static import Calibration, build_model, calibrate_static
+from ._static import Calibration
 from ._trials import conform_labels, load_standard, quiet_window, rename_labels
 
 __all__ = [
@@ -70,6 +72,9 @@ __all__ = [
     "calibrate_static",
     "Calibration",
     "BilateralCalibration",
+    "calibrate_limbs",
+    "static_limbs",
+    "combined_fit_check",
     "harrington_hip_centres",
     "DELP_SUBTALAR_AXIS",
     "align_mechanisms",

@@ -2,7 +2,7 @@
 
 A frame can converge (constraints met, the optimum found) on markers that no rigid segment of
 this subject could carry: a static of another subject or session, swapped or mislabelled
-markers, a cluster that slipped. :func:`check_fit` compares the trial with its calibration,
+markers, a cluster that slipped. :func:`gojax.check_fit` compares the trial with its calibration,
 segment by segment, independently of the joint model and of the solver:
 
 ``pattern``
@@ -58,21 +58,28 @@ it unchanged):
 ``K`` = :data:`K_SIGMA` (6: under normal noise a false alarm in about one frame in 10^9 per
 quantity; the walk's spread includes its soft-tissue artefact, so real walking does not reach
 it, and a mislabelled marker or another subject's static is tens of spreads off).
+
+Both limbs (a :class:`~gojax.subject.BilateralCalibration`): each limb is checked as a single
+limb, with its own calibration (its foot, shank, thigh and the pelvis), and the two are combined:
+a frame implausible for either limb is implausible, and the findings name the limb ("the left
+shank markers ..."; the segments ``"left_shank"``, the lengths ``"left_thigh"``, the joints
+``"left_knee"``). The pelvis is in both limbs' checks; a pelvis finding the left limb's check
+repeats is given once.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..model import FOOT, PELVIS, SEGMENTS, SHANK, THIGH
+from ..model import BILATERAL_SEGMENTS, FOOT, PELVIS, SEGMENTS, SHANK, THIGH
 from ..solver import IMPLAUSIBLE, SUCCESS
 from ._plugin_gait import VIRTUAL_PREFIX
 
-__all__ = ["FLOOR_MM", "K_SIGMA", "FitCheck", "check_fit"]
+__all__ = ["FLOOR_MM", "K_SIGMA", "FitCheck", "check_limb"]
 
 #: Spreads (robust standard deviations) beyond which a frame or a trial is implausible.
 K_SIGMA = 6.0
@@ -88,7 +95,7 @@ _LIKELY_CAUSES = (
 
 @dataclass(frozen=True)
 class FitCheck:
-    """The plausibility of a solved trial (:func:`check_fit`).
+    """The plausibility of a solved trial (:func:`gojax.check_fit`).
 
     Attributes:
         result: ``[F]`` the solution's result codes with :data:`gojax.solver.IMPLAUSIBLE`
@@ -108,6 +115,13 @@ class FitCheck:
             ``threshold_mm`` and ``text``.
         unchecked: the segments with fewer than 3 measured (not virtual) markers, whose pattern,
             and the lengths and gaps they would carry, are not checked.
+        sides: for both limbs, ``{"right": FitCheck, "left": FitCheck}`` each limb's own check
+            (this one combines them: see the module docstring); ``{}`` for one limb.
+
+    For both limbs the segment, length and joint names are prefixed by the limb
+    (``"left_shank"``, ``lengths_mm["left_thigh"]``, ``gaps_mm["right_knee"]``; the pelvis is
+    ``"pelvis"``), each finding has its ``side``, and ``pattern_mm``'s columns are the bilateral
+    model's markers.
     """
 
     result: np.ndarray
@@ -120,6 +134,7 @@ class FitCheck:
     thresholds: dict
     reasons: tuple
     unchecked: tuple = ()
+    sides: dict = field(default_factory=dict)
 
     @property
     def n_implausible(self) -> int:
@@ -128,7 +143,7 @@ class FitCheck:
     def segments(self) -> list:
         """The segments named by the findings, in the model's order."""
         names = {r["segment"] for r in self.reasons}
-        return [s for s in SEGMENTS if s in names]
+        return [s for s in (BILATERAL_SEGMENTS if self.sides else SEGMENTS) if s in names]
 
     def warning(self) -> str:
         """One paragraph for a person: what was found, where, and the likely causes ("" when plausible)."""
@@ -153,7 +168,16 @@ class FitCheck:
             "k_sigma": K_SIGMA,
             "floor_mm": FLOOR_MM,
             "unchecked_segments": list(self.unchecked),
-        }
+        } | (
+            {
+                "sides": {
+                    side: {"implausible_frames": c.n_implausible, "trial_implausible": c.trial_implausible}
+                    for side, c in self.sides.items()
+                }
+            }
+            if self.sides
+            else {}
+        )
 
     def apply(self, solution):
         """``solution`` with :attr:`result` as its result codes (``converged`` False where implausible)."""
@@ -212,20 +236,19 @@ def _frames_text(frames) -> str:
     return ", ".join(map(str, frames[:6])) + (" ..." if frames.size > 6 else "")
 
 
-def check_fit(calibration, trial, solution) -> FitCheck:
-    """Check a solved trial against its static calibration (see the module docstring).
+def check_limb(calibration, trial, solution, side: str | None = None) -> FitCheck:
+    """:func:`gojax.check_fit` of one limb's :class:`~gojax.subject.Calibration`; with ``side``, its
+    segments, lengths and joints are named ``f"{side}_thigh"`` ... (the pelvis ``"pelvis"``)."""
 
-    Args:
-        calibration: the :class:`~gojax.subject.Calibration` whose ``model`` solved ``trial``.
-        trial: the solved :class:`~gojax.Trial` (prepared: :meth:`Calibration.prepare`), metres.
-        solution: its :class:`~gojax.Solution`.
+    def seg(s: int) -> str:  # a segment's name in the findings
+        return SEGMENTS[s] if side is None or s == PELVIS else f"{side}_{SEGMENTS[s]}"
 
-    Returns:
-        A :class:`FitCheck`: per-frame result codes (``IMPLAUSIBLE`` for converged frames that
-        fail the check), the measures, the thresholds used and the findings per segment.
-        :meth:`FitCheck.apply` puts its codes into the solution; :meth:`FitCheck.warning`
-        says what was found in words.
-    """
+    def named(x: str) -> str:  # a length's or a joint's
+        return x if side is None else f"{side}_{x}"
+
+    def said(x: str) -> str:  # in words
+        return x.replace("_", " ")
+
     model = calibration.model
     labels = list(model.marker_labels)
     seg_of = np.asarray(model.marker_segment, int)
@@ -247,7 +270,7 @@ def check_fit(calibration, trial, solution) -> FitCheck:
     for s in range(len(SEGMENTS)):
         idx = np.flatnonzero((seg_of == s) & measured)
         if idx.size < 3:
-            unchecked.append(SEGMENTS[s])
+            unchecked.append(seg(s))
             continue
         e, R, cp, cx = _kabsch(pattern[idx], X[:, idx], vis[:, idx])
         e_mm[:, idx] = 1e3 * e
@@ -257,7 +280,8 @@ def check_fit(calibration, trial, solution) -> FitCheck:
     flag = np.zeros(F, bool)
     trial_bad = False
     # rigid patterns, per marker
-    for s, name in enumerate(SEGMENTS):
+    for s in range(len(SEGMENTS)):
+        name = seg(s)
         idx = np.flatnonzero((seg_of == s) & measured)
         trial_markers, frame_markers, frame_hits = [], [], np.zeros(F, bool)
         worst = (0.0, 0.0)
@@ -293,7 +317,7 @@ def check_fit(calibration, trial, solution) -> FitCheck:
                     "frames": int(ok.sum()),
                     "value_mm": worst[0],
                     "threshold_mm": worst[1],
-                    "text": f"the {name} markers {trial_markers} do not keep their rigid pattern of the static "
+                    "text": f"the {said(name)} markers {trial_markers} do not keep their rigid pattern of the static "
                     f"(median residual {worst[0]:.1f} mm against a noise threshold of {worst[1]:.1f} mm)",
                 }
             )
@@ -308,19 +332,23 @@ def check_fit(calibration, trial, solution) -> FitCheck:
                     "frames": int(frame_hits.sum()),
                     "value_mm": float(np.nanmax(e_mm[frame_hits][:, [labels.index(m) for m in frame_markers]])),
                     "threshold_mm": min(thresholds[m]["threshold"] for m in frame_markers),
-                    "text": f"the {name} markers {frame_markers} leave their rigid pattern of the static in "
+                    "text": f"the {said(name)} markers {frame_markers} leave their rigid pattern of the static in "
                     f"{int(frame_hits.sum())} frame(s) ({_frames_text(frame_hits)})",
                 }
             )
     # segment lengths: each end's joint centre carried by the segment on its other side
     hip, knee, ankle = q_ref[THIGH, 3:6], q_ref[THIGH, 6:9], q_ref[SHANK, 6:9]
-    static_len = {"thigh": 1e3 * float(np.linalg.norm(hip - knee)), "shank": 1e3 * float(np.linalg.norm(knee - ankle))}
+    static_len = {
+        named("thigh"): 1e3 * float(np.linalg.norm(hip - knee)),
+        named("shank"): 1e3 * float(np.linalg.norm(knee - ankle)),
+    }
     seg_noise = {}
     for s in range(len(SEGMENTS)):
         sp = [spread[labels[k]] for k in np.flatnonzero((seg_of == s) & measured)]
         seg_noise[s] = float(np.median(sp)) if sp else 0.0
     lengths = {}
-    for name, (a, pa), (b, pb) in (("thigh", (PELVIS, hip), (SHANK, knee)), ("shank", (THIGH, knee), (FOOT, ankle))):
+    for length, (a, pa), (b, pb) in (("thigh", (PELVIS, hip), (SHANK, knee)), ("shank", (THIGH, knee), (FOOT, ankle))):
+        name = named(length)
         if a not in fits or b not in fits:
             continue
         with warnings.catch_warnings():
@@ -345,7 +373,7 @@ def check_fit(calibration, trial, solution) -> FitCheck:
             "static_length": static_len[name],
         }
         off = med - static_len[name]
-        carriers = [SEGMENTS[a], SEGMENTS[b]]
+        carriers = [said(seg(a)), said(seg(b))]
         markers = [lab for k, lab in enumerate(labels) if seg_of[k] in (a, b) and measured[k]]
         if abs(off) > thr:
             trial_bad = True
@@ -358,7 +386,7 @@ def check_fit(calibration, trial, solution) -> FitCheck:
                     "frames": int(ok.sum()),
                     "value_mm": float(abs(off)),
                     "threshold_mm": thr,
-                    "text": f"the {name} is {med:.0f} mm long in this trial (from the {carriers[0]} and "
+                    "text": f"the {said(name)} is {med:.0f} mm long in this trial (from the {carriers[0]} and "
                     f"{carriers[1]} markers) and {static_len[name]:.0f} mm in the static "
                     f"({abs(off):.0f} mm {'longer' if off > 0 else 'shorter'}; threshold {thr:.1f} mm)",
                 }
@@ -376,17 +404,18 @@ def check_fit(calibration, trial, solution) -> FitCheck:
                         "frames": int(hit.sum()),
                         "value_mm": float(np.nanmax(np.abs(x[hit] - med))),
                         "threshold_mm": thr,
-                        "text": f"the {name} length carried by the {carriers[0]} and {carriers[1]} markers "
+                        "text": f"the {said(name)} length carried by the {carriers[0]} and {carriers[1]} markers "
                         f"jumps by more than {thr:.1f} mm in {int(hit.sum())} frame(s) ({_frames_text(hit)})",
                     }
                 )
     # joint gaps: each joint centre as carried by the segments on both of its sides (0 in the static)
     gaps = {}
-    for name, a, b, centre in (
+    for joint, a, b, centre in (
         ("hip", PELVIS, THIGH, hip),
         ("knee", THIGH, SHANK, knee),
         ("ankle", SHANK, FOOT, ankle),
     ):
+        name = named(joint)
         if a not in fits or b not in fits:
             continue
         with warnings.catch_warnings():
@@ -408,19 +437,19 @@ def check_fit(calibration, trial, solution) -> FitCheck:
             "threshold": thr,
         }
         markers = [lab for k, lab in enumerate(labels) if seg_of[k] in (a, b) and measured[k]]
-        pair = f"{SEGMENTS[b]} and {SEGMENTS[a]}"
+        pair = f"{said(seg(b))} and {said(seg(a))}"
         if med > thr:
             trial_bad = True
             reasons.append(
                 {
-                    "segment": SEGMENTS[b],
+                    "segment": seg(b),
                     "markers": markers,
                     "check": "gap",
                     "scope": "trial",
                     "frames": int(ok.sum()),
                     "value_mm": med,
                     "threshold_mm": thr,
-                    "text": f"the {pair} markers place the {name} centre {med:.0f} mm apart (median; "
+                    "text": f"the {pair} markers place the {said(name)} centre {med:.0f} mm apart (median; "
                     f"threshold {thr:.1f} mm)",
                 }
             )
@@ -430,14 +459,14 @@ def check_fit(calibration, trial, solution) -> FitCheck:
                 flag |= hit
                 reasons.append(
                     {
-                        "segment": SEGMENTS[b],
+                        "segment": seg(b),
                         "markers": markers,
                         "check": "gap",
                         "scope": "frames",
                         "frames": int(hit.sum()),
                         "value_mm": float(np.nanmax(x[hit])),
                         "threshold_mm": thr,
-                        "text": f"the {pair} markers place the {name} centre more than {thr:.1f} mm "
+                        "text": f"the {pair} markers place the {said(name)} centre more than {thr:.1f} mm "
                         f"apart in {int(hit.sum())} frame(s) ({_frames_text(hit)})",
                     }
                 )

@@ -18,8 +18,9 @@ is no static) into a :class:`~gojax.model.Model`:
   the 1-DoF passive path starts from the subject's neutral posture (:func:`gojax.solve`
   starts such models from a spherical-joint solve, on the anatomical assembly branch).
 
-Main entry points: :func:`build_model` (the model), :func:`calibrate_static` (the model
-and how it was obtained, a :class:`Calibration`). Errors that a user can fix (a missing
+The public entry points are :func:`gojax.build_model` (the model) and
+:func:`gojax.calibrate_static` (the model and how it was obtained), in
+:mod:`gojax.subject._calibration`; this module calibrates one limb (:func:`calibrate_limb`). Errors that a user can fix (a missing
 landmark, collinear markers, wrong units) raise :class:`~gojax.SubjectError` (or
 :class:`~gojax.MarkerSetError`) with a message saying what to do.
 """
@@ -56,7 +57,7 @@ from ._segments import (
 )
 from ._trials import centroid_travel, conform_labels, load_standard, quiet_window, rename_labels
 
-__all__ = ["Calibration", "build_model", "calibrate_static"]
+__all__ = ["Calibration", "calibrate_limb", "load_static"]
 
 #: The landmark roles whose visibility makes a frame usable for calibration.
 _CALIBRATION_ROLES = ("RASIS", "LASIS", "RPSIS", "LPSIS", "SACRUM", "LFE", "MFE", "LM", "MM", "MH1", "MH5", "TOE")
@@ -247,8 +248,26 @@ def _marker_weights(wanted, weights: dict | None) -> np.ndarray:
     return w
 
 
+def load_static(static, units: str | None, measurements):
+    """``(trial, measurements, notes)``: ``static`` as a :class:`~gojax.Trial` in gojax's standard
+    laboratory frame (a C3D/TRC path is loaded and turned; a Trial is kept as given), the subject
+    measurements completed by a C3D's PROCESSING group, and a note where the lab axes are uncertain."""
+    notes: list = []
+    if not isinstance(static, Trial):
+        path = Path(static)
+        static, _, axes = load_standard(path, units=units)
+        if not axes.confident:
+            notes.append(f"lab axes of {path.name} uncertain: {axes.reason}")
+        if path.suffix.lower() == ".c3d":
+            from ..data import read_processing
+
+            processing = read_processing(path)
+            measurements = processing if measurements is None else measurements.merged(processing)
+    return static, measurements, notes
+
+
 @float64
-def calibrate_static(
+def calibrate_limb(
     static,
     joints="PPS",
     side: str = "right",
@@ -264,87 +283,23 @@ def calibrate_static(
     measurements=None,
     hip_regression: str = "davis",
 ) -> Calibration:
-    """Calibrate a lower-limb model on a static trial.
+    """Calibrate a single lower limb on a static trial (:func:`gojax.calibrate_static` with
+    ``side="right"`` or ``"left"``).
 
-    Args:
-        static: a :class:`~gojax.Trial` in metres (any right-handed lab frame) or a C3D/TRC
-            path (loaded and rotated to X anterior, Y up, Z right). A dynamic trial works
-            too: its quietest ``quiet_seconds`` window is used (no static available).
-        joints: joint model string (ankle, knee, hip), one of :data:`gojax.JOINT_MODELS`, or a mapping.
-        side: "right", "left" or "both" (one pelvis and both limbs, :mod:`gojax.subject._bilateral`;
-            ``joints`` and ``functional`` then are one value for both limbs or
-            ``{"right": ..., "left": ...}``, and the result is a
-            :class:`~gojax.subject.BilateralCalibration`).
-        markerset: a built-in marker set name, a mapping, a TOML/JSON file or a
-            :class:`~gojax.MarkerSet` (default: detected from the labels).
-        functional: ``{"hip_centre": gj.score_centre(...), "knee_axis": gj.sara_axis(...)}``
-            (either optional) to replace the Harrington hip centre and the epicondyle axis.
-        labels: keep only markers among these labels (the dynamic trial's; see
-            :func:`gojax.select_markers`).
-        frames: "auto" (all frames of a static, the quiet window of a dynamic trial), "all",
-            "quiet", or frame indices.
-        quiet_seconds: length (s) of the quiet window of a dynamic trial.
-        units: length units override when ``static`` is a path.
-        weights: optional per-marker weights ``{label: w}``.
-        mechanism_reference: "static" (default): P mechanisms have their reference pose at
-            the static (see :func:`align_mechanisms`); "frames": the published constants
-            stay in each segment's anatomical frame (frames coincide at the reference).
-        measurements: a :class:`~gojax.data.SubjectMeasurements` (leg length, knee and ankle
-            widths...; :func:`gojax.read_measurements`) for a static without medial epicondyle
-            or malleolus markers (Plug-in Gait, CGM, Helen Hayes): the joint centres then follow
-            the Plug-in Gait construction (:mod:`gojax.subject._plugin_gait`), with virtual medial
-            landmarks. A C3D static's PROCESSING group fills what it lacks; defaults (with a
-            warning) the rest.
-        hip_regression: for such a static, "davis" (Davis et al. 1991, Plug-in Gait's) or
-            "harrington" (Harrington et al. 2007). Statics with medial markers keep Harrington.
-
-    Raises:
-        MarkerSetError: a landmark is missing (the message lists missing and unknown labels).
-        SubjectError: implausible sizes (units), collinear markers, no usable frame.
-        InputError: an unknown ``side``, ``frames``, ``functional`` key, weighted marker or
-            ``mechanism_reference``.
-
+    The arguments, the errors and the result are those of :func:`gojax.calibrate_static`.
     Returns:
-        A :class:`Calibration` (a :class:`~gojax.subject.BilateralCalibration` for
-        ``side="both"``): the model plus how it was obtained (:func:`build_model` returns the
-        model alone).
+        A :class:`Calibration`: the model plus how it was obtained.
     """
-    if side not in ("right", "left", "both"):
-        raise InputError(f"side must be 'right', 'left' or 'both', got {side!r}")
+    if side not in ("right", "left"):
+        raise InputError(f"side must be 'right' or 'left', got {side!r}")
     if mechanism_reference not in ("static", "frames"):
         raise InputError(f"mechanism_reference must be 'static' or 'frames', got {mechanism_reference!r}")
-    if side == "both":
-        from ._bilateral import calibrate_bilateral  # builds on this module: imported when used
-
-        if not isinstance(static, Trial):
-            path = Path(static)
-            static, _, axes = load_standard(path, units=units)
-            if path.suffix.lower() == ".c3d":
-                from ..data import read_processing
-
-                processing = read_processing(path)
-                measurements = processing if measurements is None else measurements.merged(processing)
-        return calibrate_bilateral(
-            static, joints, markerset, functional, frames=frames, labels=labels, quiet_seconds=quiet_seconds,
-            weights=weights, mechanism_reference=mechanism_reference, measurements=measurements,
-            hip_regression=hip_regression,
-        )  # fmt: skip
     kinds = parse_joint_model(joints)
     joints_str = joints if isinstance(joints, str) else "".join(str(kinds[k])[0] for k in ("ankle", "knee", "hip"))
     functional = check_functional(functional)
     if hip_regression not in ("davis", "harrington"):
         raise InputError(f"hip_regression must be 'davis' or 'harrington', got {hip_regression!r}")
-    notes: list = []
-    if not isinstance(static, Trial):
-        path = Path(static)
-        static, _, axes = load_standard(path, units=units)
-        if not axes.confident:
-            notes.append(f"lab axes of {path.name} uncertain: {axes.reason}")
-        if path.suffix.lower() == ".c3d":
-            from ..data import read_processing
-
-            processing = read_processing(path)
-            measurements = processing if measurements is None else measurements.merged(processing)
+    static, measurements, notes = load_static(static, units, measurements)
     resolved, lateral = _resolve(static, side, markerset)
     static = rename_labels(static, resolved.rename)
     pig_info = None
@@ -433,13 +388,3 @@ def _resolve(static: Trial, side: str, markerset):
             f"roles found {sorted(resolved.landmarks)}"
         )
     return resolved, lateral
-
-
-@float64
-def build_model(static, joints="PPS", side: str = "right", **options) -> Model:
-    """A lower-limb :class:`~gojax.Model` calibrated on a static trial: the ``model`` of
-    :func:`calibrate_static`, which documents the arguments (``markerset``, ``functional``,
-    ``labels``, ``frames``, ``quiet_seconds``, ``units``, ``weights``,
-    ``mechanism_reference``) and the errors.
-    """
-    return calibrate_static(static, joints, side, **options).model
