@@ -4,7 +4,8 @@ match the single-limb solve of that side within what the shared pelvis explains 
 within 1 deg RMS; the hip, measured against the one pelvis instead of a pelvis of its own,
 reported); on subject01, pelvis, hip and knee angles against OpenSim's own IK result.
 
-SSS and PPS (the two ends: no mechanism, two) run by default; the five others with ``-m slow``.
+SSS runs by default (``gojax solve``'s default run in tests/test_cli_bilateral.py solves PPS with both
+limbs on subject01); the six others with ``-m slow``.
 """
 
 import numpy as np
@@ -18,7 +19,7 @@ from gojax.solver import SUCCESS, TOO_FEW_MARKERS
 
 pytestmark = pytest.mark.xdist_group("real_trials")  # shares the single-limb solves of test_real_data
 
-DEFAULT_MODELS = ("SSS", "PPS")
+DEFAULT_MODELS = ("SSS",)
 MODELS = [m if m in DEFAULT_MODELS else pytest.param(m, marks=pytest.mark.slow) for m in gj.JOINT_MODELS]
 PAIRS = ("opensim", "ist")
 _SOLVED: dict = {}
@@ -82,7 +83,7 @@ def _r_rms(a, b):
     return float(np.corrcoef(a, b)[0, 1]), float(np.sqrt(np.mean((a - b) ** 2)))
 
 
-@pytest.mark.parametrize("jm", DEFAULT_MODELS)
+@pytest.mark.parametrize("jm", ["SSS", pytest.param("PPS", marks=pytest.mark.slow)])
 def test_bilateral_angles_against_opensim_ik(jm):
     """OpenSim's gait2354 coordinates, with their signs (OpenSim: knee_angle negative in flexion;
     pelvis_tilt about the ground's Z (right): positive lifts the anterior pelvis, posterior tilt;

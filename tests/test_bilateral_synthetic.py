@@ -33,7 +33,9 @@ from gojax.solver import as_marker_array
 # one worker runs the module, so that its module-scoped solves run once
 pytestmark = pytest.mark.xdist_group("bilateral_synthetic")
 
-MODELS = ("SSS", "PPS")  # the simplest model, and the one with both parallel mechanisms (staged start)
+# the simplest model, and (with -m slow; tests/test_cli_bilateral.py solves it on real data by default) the
+# one with both parallel mechanisms and the staged start
+MODELS = ("SSS", pytest.param("PPS", marks=pytest.mark.slow))
 FRAMES = 256  # 2.3 gait cycles at 0.9 Hz; one 256-frame chunk of the solver
 NOISE_MM, STA_MM = 2.0, 10.0
 #: How much worse (deg RMS) the bilateral solve may be than the single-limb one, per joint angle.
@@ -190,6 +192,7 @@ def test_fit_parameters_of_a_bilateral_model_name_the_side():
     assert float(par.bound) == pytest.approx(float(single.bound), rel=1e-12)
 
 
+@pytest.mark.slow  # the single-limb gradient checks (tests/test_fitting.py) run by default, on the same rule
 def test_gradient_through_the_bilateral_solve_matches_central_fd():
     """d(marker loss)/d(right-knee constants) through the seven-segment solve (the implicit rule),
     against central finite differences: the ACL length and the PCL origin along a random

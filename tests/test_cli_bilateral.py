@@ -75,8 +75,17 @@ def test_default_solves_both_limbs_with_one_pelvis(subject01, tmp_path, capsys):
 
     static, walk = subject01
     out = tmp_path / "res"
-    rc, stdout, err = _run(["solve", static, walk, "--model", "SSS,PPS", "--out", out, "--quiet"], capsys)
+    norm = tmp_path / "norm.csv"
+    norm.write_text("variable,percent,mean,sd\nknee_FE,0,5,4\nknee_FE,100,5,4\n")
+    rc, stdout, err = _run(
+        ["solve", static, walk, "--model", "SSS,PPS", "--out", out, "--quiet", "--normative", norm], capsys
+    )
     assert rc == EXIT_OK, err
+    for m in (
+        "SSS",
+        "PPS",
+    ):  # the gait report, drawn with the normative band (tests/test_gait_report.py checks the page)
+        assert (out / m / "report.pdf").stat().st_size > 10_000 and (out / m / "report.png").stat().st_size > 10_000
     assert "both limbs" in stdout and "lacks" not in stdout
     ik = _read_mot(shared_data(S01, "subject01_walk1_ik.mot"))
     model_sss = gj.calibrate_static(static, "SSS", "both", labels=load_standard(walk)[0].labels).model
@@ -227,3 +236,13 @@ def test_vendor_comparison_per_side(tmp_path, capsys):
         for joint in ("hip", "knee", "ankle"):
             c = s["vendor_comparison"][side]["angles"][f"{joint}_FE"]
             assert c["frames"] > 130 and c["r"] >= 0.9 and c["rms_after_offset_deg"] <= 5.0, (side, joint, c)
+
+
+def test_a_missing_or_bad_normative_file_stops_before_solving(subject01, tmp_path, capsys):
+    static, walk = subject01
+    rc, _, err = _run(["solve", static, walk, "--normative", tmp_path / "none.csv", "--out", tmp_path / "o"], capsys)
+    assert rc == 2 and "--normative" in err and "no such file" in err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("variable,percent\nknee_FE,0\n")
+    rc, _, err = _run(["solve", static, walk, "--normative", bad, "--out", tmp_path / "o"], capsys)
+    assert rc == 2 and "--normative" in err and not (tmp_path / "o" / "summary.json").exists()

@@ -47,6 +47,8 @@ def test_solve_with_no_other_argument_matches_the_command_line(pair, tmp_path):
                 str(walk_path),
                 "--model",
                 "all",
+                "--side",  # the single limb of gj.build_model's default (both limbs: tests/test_bilateral_real.py)
+                "right",
                 "--out",
                 str(tmp_path),
                 "--no-plot",

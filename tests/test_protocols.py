@@ -48,7 +48,9 @@ def _solve(folder, static, trial, models, out, capsys):
     """``gojax solve`` in-process; the exit status and the summaries per model."""
     st = "-" if static is None else str(shared_data("protocols", folder, static))
     tr = str(shared_data("protocols", folder, trial))
-    argv = ["solve", st, tr, "--model", ",".join(models), "--out", str(out), "--no-plot", "--quiet"]
+    # the right limb, whose frames the expectations count (the command's default, both limbs, also
+    # loses the frames where the left leg is out of view)
+    argv = ["solve", st, tr, "--model", ",".join(models), "--side", "right", "--out", str(out), "--no-plot", "--quiet"]
     rc = main(argv)
     cap = capsys.readouterr()
     summaries = {}

@@ -64,7 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="calibrate on a static trial and solve C3D/TRC trials; writes angles, displacements, q, .mot, figure",
         description="Calibrate a model on STATIC (use '-' when there is none: a quiet window of each trial "
         "calibrates it) and solve every TRIAL, both limbs with one pelvis by default. Writes angles.csv, "
-        "displacements.csv, frames.csv, q.npz, kinematics.mot, angles.png and summary.json (one sub-folder "
+        "displacements.csv, frames.csv, q.npz, kinematics.mot, angles.png and summary.json, and with --report "
+        "the one-page gait report (one sub-folder "
         "per trial and per model when several).",
         epilog=EXIT_STATUS_HELP,
     )
@@ -96,6 +97,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="reference pose of P mechanisms: the static (default) or coinciding segment frames",
     )
     s.add_argument("--no-plot", action="store_true", help="do not draw angles.png")
+    s.add_argument(
+        "--report",
+        action="store_true",
+        help="also write report.pdf and report.png: the one-page gait report (both sides over the gait cycle)",
+    )
+    s.add_argument(
+        "--normative",
+        default=None,
+        help="a CSV of normative mean and SD per %% gait cycle (variable,percent,mean,sd) drawn as a grey band "
+        "on the report (implies --report)",
+    )
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     add_subject_options(s)
     s.set_defaults(func=_command("_solve", "solve"))

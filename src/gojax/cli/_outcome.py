@@ -26,6 +26,8 @@ RESULT_FILES = (
     "angles.png",
     "summary.json",
     "vendor_comparison.png",
+    "report.pdf",
+    "report.png",
     "vendor_comparison_right.png",
     "vendor_comparison_left.png",
 )

@@ -53,6 +53,31 @@ def _functional(args, side: str, markerset, said: str = ""):
     return out
 
 
+def _normative(args):
+    """The ``--normative`` CSV, read (None without one); a bad file stops the command before any solve."""
+    if not getattr(args, "normative", None):
+        return None
+    from ..study import read_normative
+
+    if not Path(args.normative).is_file():
+        raise CommandLineError(f"--normative {args.normative}: no such file")
+    try:
+        return read_normative(args.normative)
+    except (ValueError, OSError) as e:
+        raise CommandLineError(f"--normative {args.normative}: {e}") from None
+
+
+def _write_outputs(folder, args, model, trial, sol, kin, summary, title, normative=None):
+    """The result files of one trial and model, and with ``--report`` (or ``--normative``) its gait report."""
+    from ..data import write_trial_outputs
+
+    write_trial_outputs(folder, model, trial, sol, kin, summary, plot=not args.no_plot)
+    if getattr(args, "report", False) or getattr(args, "normative", None):
+        from ..study import write_gait_report
+
+        write_gait_report(Path(folder) / "report", model, trial, sol.q, kin, normative=normative, title=title)
+
+
 def solve(args) -> int:
     import warnings
 
@@ -107,7 +132,7 @@ def _limbs_of_static(args, static, markerset) -> tuple[str, dict]:
 
 def _solve_batch(args) -> int:
     from .._config import version
-    from ..data import mask_unconverged, summarise, write_trial_outputs
+    from ..data import mask_unconverged, summarise
     from ..kinematics import joint_kinematics
     from ..model import JOINT_MODELS, parse_joint_model
     from ..solver import IMPLAUSIBLE
@@ -136,6 +161,7 @@ def _solve_batch(args) -> int:
         raise CommandLineError(f"no such marker set file: {markerset}")
     out = Path(args.out)
     check_writable(out)
+    normative = _normative(args)
     static = None
     limbs = args.side if args.side in ("right", "left") else "both"  # without a static: each trial's own
     static_lacking = {}  # side -> what the static lacks, for a limb left out
@@ -238,7 +264,7 @@ def _solve_batch(args) -> int:
                 if getattr(args, "compare_vendor", False):
                     summary["vendor_comparison"], vendor = vendor_comparison(p, cal.side, kin)
                 d = destination(folder, m)
-                write_in_place(d, write_trial_outputs, model, tr, sol, kin, summary, plot=not args.no_plot)
+                write_in_place(d, _write_outputs, args, model, tr, sol, kin, summary, f"{p.name}: {m}", normative)
                 if getattr(args, "compare_vendor", False) and not args.no_plot:
                     write_vendor_figure(
                         d, tr.time, kin, vendor, summary["vendor_comparison"], f"{p.name} {m}", cal.side

@@ -70,35 +70,21 @@ def al_frame(model: Model, method: AugmentedLagrangian, constraint_tol: float, q
     solver = optx.GaussNewton(rtol=method.rtol, atol=method.atol)
 
     def cond(state):
-        q, lam, mu, k, steps, err, best, stalled = state
-        going = (k == 0) | ((err > constraint_tol) & jnp.isfinite(err))
-        return (k < method.outer_steps) & going & (stalled < method.stall_steps)
+        q, lam, mu, k, steps, err = state
+        return (k < method.outer_steps) & ((k == 0) | ((err > constraint_tol) & jnp.isfinite(err)))
 
     def body(state):
-        q, lam, mu, k, steps, err, best, stalled = state
+        q, lam, mu, k, steps, err = state
         sol = optx.least_squares(residuals, solver, q, args=(lam, mu), max_steps=method.inner_steps, throw=False)
         q = sol.value
         phi = _frame_constraints(model, q.reshape(S, 12))
         lam = lam + mu * phi
         mu = jnp.minimum(mu * method.penalty_growth, method.penalty_max)
-        err = jnp.max(jnp.abs(phi))
-        # a frame whose constraints no longer fall (a pose the joints cannot reach) stops
-        better = err < 0.5 * best
-        return (
-            q,
-            lam,
-            mu,
-            k + 1,
-            steps + sol.stats["num_steps"],
-            err,
-            jnp.where(better, err, best),
-            jnp.where(better, 0, stalled + 1),
-        )
+        return q, lam, mu, k + 1, steps + sol.stats["num_steps"], jnp.max(jnp.abs(phi))
 
     dtype = q0.dtype
-    inf = jnp.asarray(jnp.inf, dtype)
-    init = (q0.reshape(-1), lam0, jnp.asarray(method.penalty, dtype), 0, 0, inf, inf, 0)
-    q, lam, _, _, steps, err, _, _ = jax.lax.while_loop(cond, body, init)
+    init = (q0.reshape(-1), lam0, jnp.asarray(method.penalty, dtype), 0, 0, jnp.asarray(jnp.inf, dtype))
+    q, lam, _, _, steps, err = jax.lax.while_loop(cond, body, init)
     finite = jnp.all(jnp.isfinite(q))
     return q.reshape(S, 12), lam, _code(finite & (err <= constraint_tol), finite), steps
 

@@ -76,16 +76,12 @@ class AugmentedLagrangian(eqx.Module):
 
     Attributes:
         outer_steps: multiplier updates; inner_steps: Gauss-Newton steps per subproblem.
-        stall_steps: a frame stops (not converged) after this many multiplier updates in a row
-            that did not halve its largest constraint residual: a pose the joints cannot reach
-            (another subject's static) would otherwise take every outer step.
         penalty, penalty_growth, penalty_max: the penalty ``mu`` schedule.
         rtol, atol: Gauss-Newton tolerances of each subproblem (optimistix's Cauchy criterion).
         batching, map_batch_size: as for :class:`KKTNewton`.
     """
 
     outer_steps: int = eqx.field(static=True, default=30)
-    stall_steps: int = eqx.field(static=True, default=4)
     inner_steps: int = eqx.field(static=True, default=50)
     penalty: float = eqx.field(static=True, default=1e6)
     penalty_growth: float = eqx.field(static=True, default=10.0)
