@@ -42,16 +42,10 @@ __all__ = [
     "program_folder",
     "PROGRAMS_MAX_BYTES",
     "PROGRAM_LOAD_EVENT",
-    "COMPILER_OPTIONS",
 ]
 
 #: The :mod:`jax.monitoring` event of a program loaded from disk (seconds), beside JAX's compile events.
 PROGRAM_LOAD_EVENT = "/gojax/program_load_duration"
-
-#: XLA options of the solver programs. LLVM's expensive optimisation passes take about 40 % of
-#: the compilation of a parallel-mechanism program on the CPU and buy no measurable speed for
-#: these programs (benchmarks/bench_compile.py, benchmarks/bench_real.py); they are left out.
-COMPILER_OPTIONS = {"xla_llvm_disable_expensive_passes": True}
 
 #: Size cap of the on-disk program cache (the oldest programs go first).
 PROGRAMS_MAX_BYTES = 1024**3
@@ -184,7 +178,7 @@ def _load(path: Path):
         path.unlink(missing_ok=True)
         return None
     os.utime(path)  # recently used: pruned last
-    return jax.jit(exported.call, compiler_options=COMPILER_OPTIONS)
+    return jax.jit(exported.call)
 
 
 def _store(path: Path, exported) -> None:
@@ -228,9 +222,7 @@ def run_program(name: str, fn: Callable, static, dynamic) -> tuple:
     key = _program_key(name, static, treedef, leaves)
     program = _PROGRAMS.get(key)
     if program is None:
-        flat = jax.jit(
-            lambda *xs: tuple(fn(static, jax.tree_util.tree_unflatten(treedef, xs))), compiler_options=COMPILER_OPTIONS
-        )
+        flat = jax.jit(lambda *xs: tuple(fn(static, jax.tree_util.tree_unflatten(treedef, xs))))
         folder = program_folder()
         if folder is None:
             program = flat
@@ -248,7 +240,6 @@ def run_program(name: str, fn: Callable, static, dynamic) -> tuple:
                 everything = [export.DisabledSafetyCheck.custom_call("ALL")]
                 exported = export.export(flat, disabled_checks=everything)(*leaves)
                 _store(path, exported)
-                # the program later processes load: one XLA compilation
-                program = jax.jit(exported.call, compiler_options=COMPILER_OPTIONS)
+                program = jax.jit(exported.call)  # the program later processes load: one XLA compilation
         _PROGRAMS[key] = program
     return program(*leaves)
