@@ -33,9 +33,10 @@ from gojax.solver import as_marker_array
 # one worker runs the module, so that its module-scoped solves run once
 pytestmark = pytest.mark.xdist_group("bilateral_synthetic")
 
-# the simplest model, and (with -m slow; tests/test_cli_bilateral.py solves it on real data by default) the
-# one with both parallel mechanisms and the staged start
-MODELS = ("SSS", pytest.param("PPS", marks=pytest.mark.slow))
+# the simplest model, and the one with both parallel mechanisms and the staged start
+MODELS = ("SSS", "PPS")
+# the recovery of both legs: PPS with -m slow (tests/test_cli_bilateral.py solves it on real data by default)
+RECOVERY_MODELS = ("SSS", pytest.param("PPS", marks=pytest.mark.slow))
 FRAMES = 256  # 2.3 gait cycles at 0.9 Hz; one 256-frame chunk of the solver
 NOISE_MM, STA_MM = 2.0, 10.0
 #: How much worse (deg RMS) the bilateral solve may be than the single-limb one, per joint angle.
@@ -67,7 +68,7 @@ def _check_solution(sol, what):
     assert float(np.max(np.asarray(sol.constraint_residual))) <= PHI_TOL, f"{what}: {sol.report()}"
 
 
-@pytest.fixture(scope="module", params=MODELS)
+@pytest.fixture(scope="module", params=RECOVERY_MODELS)
 def solved(request):
     """Per joint model: the bilateral trial and its truth, the bilateral solve and each side's
     single-limb solve of the same markers, and their wall seconds (compile included)."""
