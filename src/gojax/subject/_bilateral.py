@@ -41,10 +41,10 @@ from ._labels import read_labels
 from ._marker_checks import select_markers
 from ._markersets import match_labels
 from ._plausibility import FitCheck
-from ._plugin_gait import VIRTUAL_PREFIX, add_virtual_points
+from ._plugin_gait import VIRTUAL_PREFIX
 from ._protocols import MARKERSETS
-from ._static import Calibration, _resolve, calibrate_limb
-from ._trials import centroid_travel, conform_labels, rename_labels
+from ._static import Calibration, _resolve, calibrate_limb, prepared_trial
+from ._trials import centroid_travel, rename_labels
 
 __all__ = ["BilateralCalibration", "calibrate_limbs", "combined_fit_check", "per_side", "static_limbs"]
 
@@ -128,10 +128,7 @@ class BilateralCalibration:
     def prepare(self, trial: Trial) -> Trial:
         """``trial`` with its labels renamed to the model's and the virtual joint-centre markers of
         both limbs added (see :meth:`gojax.subject.Calibration.prepare`)."""
-        real = [lab for lab in self.model.marker_labels if not lab.startswith(VIRTUAL_PREFIX)]
-        src = [lab for vp in self.virtual for lab in vp.source_labels if not lab.startswith(VIRTUAL_PREFIX)]
-        trial = conform_labels(trial, list(dict.fromkeys(real + src)))
-        return add_virtual_points(trial, self.virtual) if self.virtual else trial
+        return prepared_trial(trial, self.model, self.virtual)
 
     def info(self) -> dict:
         """JSON-friendly description: each limb's :meth:`~gojax.subject.Calibration.info`."""

@@ -57,10 +57,19 @@ from ._segments import (
 )
 from ._trials import centroid_travel, conform_labels, load_standard, quiet_window, rename_labels
 
-__all__ = ["Calibration", "calibrate_limb", "load_static"]
+__all__ = ["Calibration", "calibrate_limb", "load_static", "prepared_trial"]
 
 #: The landmark roles whose visibility makes a frame usable for calibration.
 _CALIBRATION_ROLES = ("RASIS", "LASIS", "RPSIS", "LPSIS", "SACRUM", "LFE", "MFE", "LM", "MM", "MH1", "MH5", "TOE")
+
+
+def prepared_trial(trial: Trial, model: Model, virtual=()) -> Trial:
+    """``trial`` with its labels renamed to ``model``'s (matched ignoring case and a ``Subject:``
+    prefix) and the ``virtual`` joint-centre markers added from their source markers."""
+    real = [lab for lab in model.marker_labels if not lab.startswith(VIRTUAL_PREFIX)]
+    src = [lab for vp in virtual for lab in vp.source_labels if not lab.startswith(VIRTUAL_PREFIX)]
+    trial = conform_labels(trial, list(dict.fromkeys(real + src)))
+    return add_virtual_points(trial, virtual) if virtual else trial
 
 
 @dataclass(frozen=True)
@@ -112,10 +121,7 @@ class Calibration:
         """``trial`` with its labels renamed to the model's (matched ignoring case and a
         ``Subject:`` prefix) and the virtual joint-centre markers added (Plug-in Gait protocols
         with two markers on a segment), ready for :func:`gojax.solve`."""
-        real = [lab for lab in self.model.marker_labels if not lab.startswith(VIRTUAL_PREFIX)]
-        src = [lab for vp in self.virtual for lab in vp.source_labels if not lab.startswith(VIRTUAL_PREFIX)]
-        trial = conform_labels(trial, list(dict.fromkeys(real + src)))
-        return add_virtual_points(trial, self.virtual) if self.virtual else trial
+        return prepared_trial(trial, self.model, self.virtual)
 
     def info(self) -> dict:
         """JSON-friendly description (sizes in mm)."""
