@@ -13,7 +13,9 @@ on). "first solve s" is the first call (tracing, lowering to StableHLO, XLA comp
 cache read, and the solve); "second solve s" the second (the solve alone). The runs, in order:
 
 1. ``no cache``: the persistent cache disabled (no ``JAX_COMPILATION_CACHE_DIR`` in the
-   environment, no cache directory configured);
+   environment, no cache directory configured); then ``no cache, newer XLA emitters``: the
+   same with ``gj.configure(quick_compile=False)`` (XLA's newer CPU fusion emitters, which
+   compile about twice as slowly; compare "first solve s" and "second solve s");
 2. ``cold cache``: ``jax.config.update("jax_compilation_cache_dir", DIR)`` on an empty
    directory, with ``jax_persistent_cache_min_compile_time_secs = 0`` and
    ``jax_persistent_cache_min_entry_size_bytes = -1`` (so that every compiled function is
@@ -81,7 +83,7 @@ def compile_task(spec):
     import gojax as gj
 
     import_seconds = time.perf_counter() - t0
-    gj.configure(x64=True)
+    gj.configure(x64=True, quick_compile=spec.get("quick_compile", True))
     events, durations = {}, {}
 
     def on_event(name, **kw):
@@ -150,7 +152,13 @@ def plan(args, base, cache_dir):
     """``(name, spec, env)`` of every run, in order."""
     no_cache_env = h.child_env(unset=CACHE_ENV)
     cached = dict(base, cache_via="config", cache_dir=str(cache_dir))
-    runs = [("no cache", dict(base, cache_via=None), no_cache_env), ("cold cache", cached, no_cache_env)]
+    # the same without gj.configure's quick_compile (XLA's newer CPU fusion emitters): XLA_FLAGS unset
+    newer_emitters_env = h.child_env(unset={**CACHE_ENV, "XLA_FLAGS": None})
+    runs = [
+        ("no cache", dict(base, cache_via=None), no_cache_env),
+        ("no cache, newer XLA emitters", dict(base, cache_via=None, quick_compile=False), newer_emitters_env),
+        ("cold cache", cached, no_cache_env),
+    ]
     warm = max(0, args.warm_runs)
     runs += [(f"warm cache{f' #{k + 1}' if warm > 1 else ''}", cached, no_cache_env) for k in range(warm)]
     if not args.no_env_run:

@@ -60,8 +60,10 @@ def test_sharded_path_equals_the_single_device_path():
         import jax, numpy as np
         import gojax as gj
         assert len(jax.devices()) == 2, jax.devices()
-        model, a, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=91, noise_mm=1.0, sta_mm=5.0, seed=3)
-        _, b, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=40, noise_mm=1.0, sta_mm=5.0, seed=4)
+        # SSS: the sharding does not depend on the joint model, and this process (other XLA flags)
+        # compiles everything afresh; a P joint would add its passive paths and staged start
+        model, a, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=91, noise_mm=1.0, sta_mm=5.0, seed=3)
+        _, b, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=40, noise_mm=1.0, sta_mm=5.0, seed=4)
         heavy = model.with_weights(np.asarray(model.marker_weights) * np.linspace(0.5, 2.0, model.n_markers))
         # one model; then one model per trial (two calls of one shape: one compiled solver)
         sols = gj.solve(model, [a, b]) + gj.solve([heavy, model], [a, a])

@@ -57,27 +57,27 @@ def test_converges_to_truth_from_a_perturbed_start(joints, method):
     assert float(np.max(np.abs(np.asarray(sol.q) - truth.q))) <= 1e-8
 
 
-def _slsqp(model, markers, q0):
-    """Independent reference: scipy SLSQP on the same objective and constraints, one frame."""
-    w = np.asarray(model.marker_weights)
-
-    def f(x):
-        r = np.asarray(gj.marker_residuals(model, jnp.asarray(x.reshape(4, 12)), markers))
-        return 0.5 * float(np.sum(w[:, None] * r**2))
-
+def _slsqp_functions(model):
+    """The objective (value and gradient), the constraints and their Jacobian of one frame,
+    compiled once per model (the frame's markers are an argument, not a constant)."""
+    w = jnp.asarray(model.marker_weights)
     fj = jax.jit(
-        jax.value_and_grad(
-            lambda x: (
-                0.5 * jnp.sum(jnp.asarray(w)[:, None] * gj.marker_residuals(model, x.reshape(4, 12), markers) ** 2)
-            )
-        )
+        jax.value_and_grad(lambda x, mk: 0.5 * jnp.sum(w[:, None] * gj.marker_residuals(model, x.reshape(4, 12), mk) ** 2))
     )
     cj = jax.jit(lambda x: gj.constraints(model, x.reshape(4, 12)))
     jj = jax.jit(jax.jacfwd(lambda x: gj.constraints(model, x.reshape(4, 12))))
+    return fj, cj, jj
+
+
+def _slsqp(functions, markers, q0):
+    """Independent reference: scipy SLSQP on the same objective and constraints, one frame.
+    Returns ``(q, objective, max |constraint|)``."""
+    fj, cj, jj = functions
+    m = jnp.asarray(markers)
     res = minimize(
-        lambda x: float(fj(jnp.asarray(x))[0]),
+        lambda x: float(fj(jnp.asarray(x), m)[0]),
         q0.reshape(-1),
-        jac=lambda x: np.asarray(fj(jnp.asarray(x))[1]),
+        jac=lambda x: np.asarray(fj(jnp.asarray(x), m)[1]),
         constraints=[
             {
                 "type": "eq",
@@ -88,7 +88,8 @@ def _slsqp(model, markers, q0):
         method="SLSQP",
         options={"ftol": 1e-16, "maxiter": 500},
     )
-    return res.x.reshape(4, 12), f(res.x), float(np.max(np.abs(np.asarray(cj(jnp.asarray(res.x))))))
+    x = jnp.asarray(res.x)
+    return res.x.reshape(4, 12), float(fj(x, m)[0]), float(np.max(np.abs(np.asarray(cj(x)))))
 
 
 @pytest.mark.parametrize("joints", CORE_MODELS)
@@ -98,10 +99,10 @@ def test_noisy_trial_is_optimal_against_slsqp(joints):
     assert bool(np.all(sol.converged)), sol.report()
     assert float(np.max(sol.constraint_residual)) <= 1e-10
     markers = trial.select(model.marker_labels)
-    w = np.asarray(model.marker_weights)
+    functions = _slsqp_functions(model)
     for f in (0, 333, 777):
-        ours = 0.5 * float(np.sum(w[:, None] * np.asarray(gj.marker_residuals(model, sol.q[f], markers[f])) ** 2))
-        q_ref, ref, ref_c = _slsqp(model, markers[f], truth.q[f])
+        ours = float(functions[0](jnp.asarray(sol.q[f]).reshape(-1), jnp.asarray(markers[f]))[0])
+        q_ref, ref, ref_c = _slsqp(functions, markers[f], truth.q[f])
         assert ref_c < 1e-8, "SLSQP reference did not satisfy its constraints"
         # ours is at least as good (the reference is feasible only to ~1e-9)
         assert ours <= ref * (1 + 1e-8) + 1e-12, (f, ours, ref)

@@ -5,6 +5,7 @@ constraints, and the fallback to the robust methods."""
 import dataclasses
 import functools
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -62,9 +63,10 @@ def test_marker_moments_give_the_gradient_and_gauss_newton_hessian():
         return 0.5 * jnp.sum(w[0, :, None] * r**2)
 
     xi0 = jnp.zeros((model.n_segments, 6))
-    np.testing.assert_allclose(np.asarray(g[0]), np.asarray(jax.grad(objective)(xi0)), rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(np.asarray(g[0]), np.asarray(jax.jit(jax.grad(objective))(xi0)), rtol=1e-10, atol=1e-13)
     # Gauss-Newton Hessian J^T W J of the marker positions
-    Jm = jax.jacfwd(lambda xi: _frame_markers(model, sqp._move(q[0], xi, c[0])))(xi0)  # [M, 3, S, 6]
+    # jitted: one program, not hundreds of op-by-op compilations
+    Jm = jax.jit(jax.jacfwd(lambda xi: _frame_markers(model, sqp._move(q[0], xi, c[0]))))(xi0)  # [M, 3, S, 6]
     H = jnp.einsum("m,mias,mibt->asbt", w[0], Jm, Jm)
     for s in range(model.n_segments):
         np.testing.assert_allclose(np.asarray(H[s, :3, s, :3]), np.asarray(inertia[0, s]), rtol=1e-10, atol=1e-14)
@@ -85,11 +87,12 @@ def test_joint_jacobian_matches_central_differences(joints):
     np.testing.assert_allclose(np.asarray(phi[0]), np.asarray(joint(q[0])), atol=1e-15)
     h = 1e-6
     S = model.n_segments
-    for s in range(S):
-        for k in range(6):
-            e = jnp.zeros((S, 6)).at[s, k].set(h)
-            fd = (joint(sqp._move(q[0], e, c[0])) - joint(sqp._move(q[0], -e, c[0]))) / (2 * h)
-            np.testing.assert_allclose(np.asarray(J[0, :, s, k]), np.asarray(fd), atol=1e-8)
+    # every motion coordinate at once: one compiled program (op by op, 48 evaluations compiled
+    # hundreds of small programs and took a minute)
+    e = h * jnp.eye(S * 6).reshape(S * 6, S, 6)
+    moved = jax.jit(jax.vmap(lambda ek: joint(sqp._move(q[0], ek, c[0]))))
+    fd = (moved(e) - moved(-e)) / (2 * h)  # [S*6, equations]
+    np.testing.assert_allclose(np.asarray(J[0]).reshape(-1, S * 6), np.asarray(fd).T, atol=1e-8)
 
 
 def test_declared_polynomial_degrees_hold():
@@ -121,10 +124,9 @@ def test_constant_derivative_jacobian_equals_autodiff_at_every_iterate(joints):
     model, q, _, _ = _frame(joints)
     q = q + 0.05 * jnp.asarray(np.random.default_rng(2).normal(size=q.shape))
     c = q[..., 3:6] + 0.01
-    fast = sqp.group_jacobians(model, q, c)
-    generic = sqp.group_jacobians(
-        model, q, c, [dataclasses.replace(g, phi0=None, J0=None, H0=None) for g in sqp.joint_groups(model)]
-    )
+    plain = [dataclasses.replace(g, phi0=None, J0=None, H0=None) for g in sqp.joint_groups(model)]
+    fast = eqx.filter_jit(lambda qq, cc: sqp.group_jacobians(model, qq, cc))(q, c)
+    generic = eqx.filter_jit(lambda qq, cc: sqp.group_jacobians(model, qq, cc, plain))(q, c)
     assert len(fast) == len(generic) >= 2
     for (pa, Ja, sa, ra), (pb, Jb, sb, rb) in zip(fast, generic):
         assert sa == sb and np.array_equal(ra, rb)

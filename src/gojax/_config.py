@@ -34,6 +34,7 @@ def configure(
     cache: bool | str | os.PathLike = False,
     cpu_devices: int | None = None,
     single_thread_eigen: bool = True,
+    quick_compile: bool = True,
 ):
     """Set the process-wide options that gojax never sets on import.
 
@@ -48,6 +49,11 @@ def configure(
             (before JAX starts its backend; unless the flag is set already). XLA's
             multi-threaded Eigen pool on the CPU has wedged (hung forever) on vmapped
             graphs with nested while loops; this costs some speed on the CPU only.
+        quick_compile: add ``--xla_cpu_use_fusion_emitters=false`` to ``XLA_FLAGS`` (before
+            JAX starts its backend; unless the flag is set already; jaxlib 0.10 or newer,
+            which knows the flag). XLA's newer CPU fusion emitters take about twice as long
+            to compile gojax's solvers, which run as fast or faster with the older ones, to
+            the same result (measured with ``benchmarks/bench_compile.py``).
 
     Flags that go into ``XLA_FLAGS`` take effect only when called before JAX's first
     computation in the process.
@@ -55,6 +61,9 @@ def configure(
     flags = os.environ.get("XLA_FLAGS", "")
     if single_thread_eigen and "xla_cpu_multi_thread_eigen" not in flags:
         os.environ["XLA_FLAGS"] = f"{flags} --xla_cpu_multi_thread_eigen=false".strip()
+    flags = os.environ.get("XLA_FLAGS", "")
+    if quick_compile and "xla_cpu_use_fusion_emitters" not in flags and _jaxlib_at_least(0, 10):
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_cpu_use_fusion_emitters=false".strip()
     if cpu_devices is not None:
         flags = os.environ.get("XLA_FLAGS", "")
         if "xla_force_host_platform_device_count" not in flags:
@@ -68,6 +77,19 @@ def configure(
 
         return enable_compilation_cache(None if cache is True else cache)
     return None
+
+
+def _jaxlib_at_least(major: int, minor: int) -> bool:
+    """Whether the installed jaxlib is at least ``major.minor`` (read from its metadata, without
+    importing it: XLA aborts on a flag it does not know, so a flag is only added where known)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as _version
+
+    try:
+        parts = _version("jaxlib").split(".")
+        return (int(parts[0]), int(parts[1])) >= (major, minor)
+    except (PackageNotFoundError, ValueError, IndexError):
+        return False
 
 
 def version() -> str:
