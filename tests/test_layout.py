@@ -21,6 +21,7 @@ LAYERS = [
     "subject",
     "fitting",
     "study",
+    "view",
     "cli",
 ]
 MAX_LINES = 500

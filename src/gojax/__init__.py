@@ -14,6 +14,7 @@ The sub-packages are the layers of the design, each importing only those above i
 - :mod:`gojax.subject`: marker sets, static calibration (:func:`build_model`), functional methods;
 - :mod:`gojax.fitting`: mechanism constants fitted through the solver (:func:`fit_mechanism`);
 - :mod:`gojax.study`: the seven-model comparison, validation, the synthetic subject, the demo;
+- :mod:`gojax.view`: the interactive 3-D page of a solved trial (``gojax.view(model, trial, sol)``);
 - :mod:`gojax.cli`: the ``gojax`` command.
 
 Importing gojax changes nothing global: every public computation runs in float64 by
@@ -44,7 +45,7 @@ from ._errors import (
 )
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the names that __getattr__ imports on first use
-    from . import cli, data, fitting, geometry, kinematics, model, solver, study, subject
+    from . import cli, data, fitting, geometry, kinematics, model, solver, study, subject, view
     from .data import (
         ForcePlate,
         SubjectMeasurements,
@@ -123,7 +124,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the names that __getattr__ impo
     )
 
 #: The layers, imported on first use as attributes (``gojax.solver``).
-_SUBPACKAGES = ("geometry", "model", "solver", "kinematics", "data", "subject", "fitting", "study", "cli")
+_SUBPACKAGES = ("geometry", "model", "solver", "kinematics", "data", "subject", "fitting", "study", "view", "cli")
 
 #: sub-package -> the public names it gives the top level, imported on first use.
 _EXPORTS = {
@@ -232,6 +233,7 @@ __all__ = [
     "subject",
     "fitting",
     "study",
+    "view",
     "cli",
     "synthetic",
     # configuration and errors

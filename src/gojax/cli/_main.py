@@ -1,4 +1,4 @@
-"""The ``gojax`` command: ``demo``, ``solve``, ``compare``, ``fit``, ``markers`` and ``warmup``, one module each.
+"""The ``gojax`` command: ``demo``, ``solve``, ``compare``, ``fit``, ``markers``, ``view`` and ``warmup``, one module each.
 
 Building the parser imports no sub-command (nor JAX): each sub-command's module is imported
 when it runs, so that ``--help`` and usage errors answer at once."""
@@ -124,6 +124,18 @@ def build_parser() -> argparse.ArgumentParser:
     mk.add_argument("--markerset", default=None, help="check this marker set (built-in name or TOML/JSON file) instead")
     mk.add_argument("--units", default=None, help="the file's length units, when it does not say (mm, cm, m)")
     mk.set_defaults(func=_command("_markers", "markers"))
+    v = sub.add_parser(
+        "view",
+        help="the interactive 3-D page of a solve's result: markers, segments, joints, mechanisms, angles",
+        description="Write one self-contained HTML page (no server; opens offline) that plays a result folder "
+        "of gojax solve: measured and model markers, natural coordinates and anatomical frames, joint centres "
+        "and JCS axes, ligaments and contacts of parallel mechanisms, joint-angle curves. Two folders (two models "
+        "of the same trial): side by side, or overlaid with --overlay.",
+    )
+    v.add_argument("out_dirs", nargs="+", metavar="OUT_DIR", help="result folder(s) of gojax solve (one or two)")
+    v.add_argument("--overlay", action="store_true", help="draw the two results in one view")
+    v.add_argument("-o", "--output", default=None, help="the HTML file (default: OUT_DIR/view.html)")
+    v.set_defaults(func=_command("_view", "view"))
     w = sub.add_parser(
         "warmup",
         help="compile once the programs gojax solve runs for each joint model (later commands load them)",

@@ -70,8 +70,10 @@ def _normative(args):
 def _write_outputs(folder, args, model, trial, sol, kin, summary, title, normative=None):
     """The result files of one trial and model, and with ``--report`` (or ``--normative``) its gait report."""
     from ..data import write_trial_outputs
+    from ..view import write_scene
 
     write_trial_outputs(folder, model, trial, sol, kin, summary, plot=not args.no_plot)
+    write_scene(folder, model, trial, sol, summary=summary)  # scene.npz, for `gojax view`
     if getattr(args, "report", False) or getattr(args, "normative", None):
         from ..study import write_gait_report
 
