@@ -52,7 +52,8 @@ def solved():
     sol = gj.solve(model, trial)
     assert bool(np.all(sol.converged)), sol.report()
     extra = trial.markers[:, trial.labels.index("RTOE")] + np.array([0.0, 0.08, 0.0])
-    with_extra = gj.Trial(np.concatenate([trial.markers, extra[:, None]], 1), trial.labels + ("XTRA",), trial.rate)
+    markers = np.concatenate([trial.markers, extra[:, None]], 1)
+    with_extra = gj.Trial(markers, trial.labels + ("XTRA",), trial.rate, name="synthetic walk")
     return model, with_extra, sol, truth
 
 
@@ -308,21 +309,30 @@ def test_stepping_hover_marker_set_and_play_rate(browser, page_file, scene):
     ms = pg.page.locator("#markerset").inner_text()
     assert "22 labels matched" in ms and "XTRA" in ms and "not a marker of the model" in ms
     # presets and toggles from the page's controls
-    for name in ("frontal", "transverse", "sagittal"):
+    for name in ("frontal", "transverse", "oblique", "sagittal"):
         pg.page.locator(f"button[data-preset={name}]").click()
     pg.page.locator('#layers input[data-layer="measured"]').uncheck()
     assert _count(pg.canvas(), MEASURED) == 0
-    # play: the frame clock runs at the trial's rate (time-based; the display may show fewer frames)
-    played = pg.js(
-        """() => new Promise((done) => {
-            gojaxView.setFrame(0); const t0 = performance.now(); gojaxView.play();
-            setTimeout(() => { const f = gojaxView.frame(); gojaxView.pause();
-                done({frames: f, seconds: (performance.now() - t0) / 1000, stats: gojaxView.stats()}); }, 400);
-        })"""
-    )
-    rate = played["frames"] / played["seconds"]
-    assert 0.75 * 100 <= rate <= 1.1 * 100, played
+    # play, at half speed: frames follow the clock at half the trial's rate
+    pg.js("gojaxView.setSpeed(0.5)")
+    stats = _play(pg, 0.5)
+    assert stats["rate"] == pytest.approx(50, rel=0.06) and stats["shown"] >= 3, stats
     pg.close()
+
+
+def _play(pg, seconds):
+    """Play from frame 0 for ``seconds``; the page's stats with ``rate``: the frames along the clock per
+    second at the last frame shown (the trial's rate x speed where the page keeps time), and ``fps``."""
+    stats = pg.js(
+        f"""() => new Promise((done) => {{
+            gojaxView.setFrame(0); gojaxView.play();
+            setTimeout(() => {{ gojaxView.pause(); done(gojaxView.stats()); }}, {1000 * seconds});
+        }})"""
+    )
+    t = np.array(stats.pop("rafTimes"))
+    stats["fps"] = 1000 / np.mean(np.diff(t[t >= t[-1] - 1000 * seconds]))
+    stats["rate"] = stats["advanced"] / stats["seconds"] if stats["seconds"] > 0 else 0.0
+    return stats
 
 
 def test_two_models_side_by_side_and_overlaid(browser, solved, scene, tmp_path):
@@ -354,20 +364,12 @@ def test_page_of_1000_frames_plays_at_the_trial_rate(browser, tmp_path):
     model, trial, truth = gj.synthetic.walking_trial("PPS", n_frames=1000, noise_mm=1.0, side="both")
     path = gj.view.write_page(tmp_path / "long.html", gj.view.build_scene(model, trial, truth.q))
     pg = Page(browser, path)
-    played = pg.js(
-        """() => new Promise((done) => {
-            const t0 = performance.now(); gojaxView.play();
-            setTimeout(() => { const f = gojaxView.frame(); gojaxView.pause(); const s = gojaxView.stats();
-                const dt = s.rafTimes.slice(1).map((t, k) => t - s.rafTimes[k]).filter((x) => x > 0);
-                done({frames: f, seconds: (performance.now() - t0) / 1000,
-                      fps: 1000 / (dt.reduce((a, b) => a + b, 0) / dt.length)}); }, 1500);
-        })"""
-    )
-    rate = played["frames"] / played["seconds"]
+    stats = _play(pg, 1.5)
     print(
-        f"1000-frame page: frame clock {rate:.1f} frames/s for a {trial.rate:g} Hz trial, {played['fps']:.0f} fps drawn"
+        f"1000-frame page: {stats['rate']:.1f} frames/s along the clock for a {trial.rate:g} Hz trial, "
+        f"{stats['shown']} frames shown in {stats['seconds']:.2f} s, {stats['fps']:.0f} animation frames/s"
     )
-    assert 0.8 * trial.rate <= rate <= 1.1 * trial.rate, played
+    assert stats["rate"] == pytest.approx(trial.rate, rel=0.03) and stats["shown"] >= 5, stats
     pg.close()
 
 
@@ -395,6 +397,7 @@ def test_screenshot(browser, page_file, tmp_path):
     """The README's picture: the whole page at a mid-stance frame, every layer on."""
     pg = Page(browser, page_file)
     pg.js("gojaxView.setFrame(30)")
+    pg.page.locator("button[data-preset=oblique]").click()
     shot = tmp_path / "view.png"
     pg.page.screenshot(path=str(shot), full_page=True)
     assert shot.stat().st_size > 20_000

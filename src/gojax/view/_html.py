@@ -1,7 +1,7 @@
 """The view's page: one self-contained HTML file that plays one or two :class:`~gojax.view.Scene` s.
 
 Everything is inside the file (it opens offline, from disk, with no server): the page
-(``_static/view.html``), its script (``_static/view.js``), the 3-D library three.js (MIT licence,
+(``_static/view.html``), its script (``_static/view-layers.js``, ``view-charts.js``, ``view.js``), the 3-D library three.js (MIT licence,
 ``_static/three.gojax.min.js``, its licence ``_static/THREE-LICENSE`` copied into the page's source) and
 the scenes' arrays, as float32 (``time`` float64, ``result`` int8) in base64 inside a JSON block.
 """
@@ -21,6 +21,8 @@ from ._scene import Scene
 
 __all__ = ["page", "write_page"]
 
+#: The page's own script, in three parts (the layers, the charts, the page), run in this order.
+_SCRIPTS = ("view-layers.js", "view-charts.js", "view.js")
 _DTYPES = {np.dtype(np.float32): "f4", np.dtype(np.float64): "f8", np.dtype(np.int8): "i1"}
 
 
@@ -72,7 +74,7 @@ def page(scenes, *, overlay: bool = False) -> str:
         "THREE_LICENSE": _static("THREE-LICENSE").replace("--", "- -"),
         "DATA": _script_safe(json.dumps(data, separators=(",", ":"), allow_nan=False)),
         "THREE_JS": _script_safe(_static("three.gojax.min.js")),
-        "VIEW_JS": _script_safe(_static("view.js")),
+        "VIEW_JS": _script_safe("\n".join(_static(f) for f in _SCRIPTS)),
     }
     # one pass, so that no inserted text is read again as a placeholder
     return re.sub(r"__GOJAX_([A-Z_]+?)__", lambda m: values[m.group(1)], _static("view.html"))

@@ -1,18 +1,11 @@
-// gojax view: plays the scenes that gojax computed in Python (src/gojax/view/_scene.py).
-// The page computes no kinematics: every position is read from the embedded arrays (metres,
-// laboratory frame), every angle is gojax's (degrees). window.gojaxView is the API the tests drive.
+// gojax view, part 3 of 3: the page. It plays the scenes that gojax computed in Python
+// (src/gojax/view/_scene.py): every position is read from the embedded arrays (metres, laboratory
+// frame), every angle is gojax's (degrees); nothing is computed here but the drawing.
+// window.gojaxView is the API the tests drive (tests/test_view.py).
 (function () {
   "use strict";
+  const { decode, LAYERS, buildLayers, vec } = window.GojaxLayers;
   const DATA = JSON.parse(document.getElementById("gojax-data").textContent);
-
-  // ------------------------------------------------------------------ data
-  const TYPES = { f4: Float32Array, f8: Float64Array, i1: Int8Array };
-  function decode(a) {
-    const bin = atob(a.data);
-    const bytes = new Uint8Array(bin.length);
-    for (let i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
-    return { shape: a.shape, data: new TYPES[a.dtype](bytes.buffer) };
-  }
   const SCENES = DATA.scenes.map((s) => {
     const arrays = {};
     for (const k in s.arrays) arrays[k] = decode(s.arrays[k]);
@@ -22,212 +15,6 @@
   const A = SCENES[0];
   const F = A.a.time.shape[0];
   const RATE = A.meta.rate;
-
-  // ------------------------------------------------------------------ colours (sRGB hex)
-  const C = {
-    measured: 0x1f77b4, model: 0xff7f0e, modelB: 0xe377c2, residual: 0x7f7f7f, unmatched: 0xb0b0b0,
-    segment: 0x404040, u: 0x8c564b, w: 0x17becf, X: 0xe41a1c, Y: 0x4daf4a, Z: 0x377eb8,
-    joint: 0x000000, e1: 0x984ea3, e2: 0xa6761d, e3: 0x666666, sphere: 0x8c6d31, plane: 0xbcbd22,
-    ligShort: 0x2166ac, ligZero: 0xbababa, ligLong: 0xb2182b,
-  };
-  const RESULT_COLOURS = { 1: "#d62728", 2: "#7b0000", 3: "#9e9e9e", 4: "#ff9900" };
-  const LIGAMENT_SCALE_MM = 2.0;
-  const AXIS = { u: 0.1, w: 0.1, frame: 0.08, jcs: 0.12, plane: 0.05 };
-  const LAYERS = [
-    ["measured", "measured markers", C.measured],
-    ["model", "model markers", C.model],
-    ["residuals", "marker residuals", C.residual],
-    ["unmatched", "markers not in the model", C.unmatched],
-    ["segments", "natural coordinates (rP, rD, u, w)", C.segment],
-    ["frames", "anatomical frames (X Y Z)", C.X],
-    ["joints", "joint centres", C.joint],
-    ["jcs", "JCS axes (e1 e2 e3)", C.e1],
-    ["ligaments", "ligaments", C.ligLong],
-    ["contacts", "contact spheres and planes", C.sphere],
-    ["grid", "floor grid", 0xcccccc],
-  ];
-
-  function colour3(hex) {
-    const c = new THREE.Color(hex);
-    return [c.r, c.g, c.b];
-  }
-  function mix(a, b, t) {
-    return [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t];
-  }
-  const LIG = [colour3(C.ligShort), colour3(C.ligZero), colour3(C.ligLong)];
-  function ligamentColour(err) {
-    if (!Number.isFinite(err)) return LIG[1];
-    const t = Math.max(-1, Math.min(1, err / LIGAMENT_SCALE_MM));
-    return t < 0 ? mix(LIG[1], LIG[0], -t) : mix(LIG[1], LIG[2], t);
-  }
-
-  // ------------------------------------------------------------------ layers
-  const finite3 = (d, o) => Number.isFinite(d[o]) && Number.isFinite(d[o + 1]) && Number.isFinite(d[o + 2]);
-  const BIG = new THREE.Sphere(new THREE.Vector3(), 1e6); // no bounding box computed over NaN
-
-  // Points of an [F, N, 3] array; only the finite ones drawn, `shown` keeps their indices (hover).
-  class PointLayer {
-    constructor(arr, colour, size, opacity) {
-      this.arr = arr;
-      this.n = arr.shape[1];
-      this.geom = new THREE.BufferGeometry();
-      this.pos = new Float32Array(Math.max(this.n, 1) * 3);
-      this.geom.setAttribute("position", new THREE.BufferAttribute(this.pos, 3));
-      this.geom.boundingSphere = BIG;
-      const mat = new THREE.PointsMaterial({ color: colour, size: size, sizeAttenuation: false });
-      if (opacity < 1) Object.assign(mat, { transparent: true, opacity: opacity });
-      this.object = new THREE.Points(this.geom, mat);
-      this.object.frustumCulled = false;
-      this.shown = [];
-    }
-    update(f) {
-      const d = this.arr.data;
-      let k = 0;
-      this.shown = [];
-      for (let i = 0; i < this.n; i++) {
-        const o = (f * this.n + i) * 3;
-        if (!finite3(d, o)) continue;
-        this.pos.set(d.subarray(o, o + 3), 3 * k++);
-        this.shown.push(i);
-      }
-      this.geom.setDrawRange(0, k);
-      this.geom.attributes.position.needsUpdate = true;
-    }
-  }
-
-  // Line segments with per-vertex colours; `fill(f, push)` calls push(a, b, colour) per segment.
-  class LineLayer {
-    constructor(maxSegments, fill, opacity) {
-      this.fill = fill;
-      const n = Math.max(maxSegments, 1) * 2;
-      this.pos = new Float32Array(n * 3);
-      this.col = new Float32Array(n * 3);
-      this.geom = new THREE.BufferGeometry();
-      this.geom.setAttribute("position", new THREE.BufferAttribute(this.pos, 3));
-      this.geom.setAttribute("color", new THREE.BufferAttribute(this.col, 3));
-      this.geom.boundingSphere = BIG;
-      const mat = new THREE.LineBasicMaterial({ vertexColors: true });
-      if (opacity < 1) Object.assign(mat, { transparent: true, opacity: opacity });
-      this.object = new THREE.LineSegments(this.geom, mat);
-      this.object.frustumCulled = false;
-    }
-    update(f) {
-      let k = 0;
-      const pos = this.pos, col = this.col;
-      this.fill(f, (a, b, c) => {
-        if (!a.every(Number.isFinite) || !b.every(Number.isFinite)) return;
-        pos.set(a, 6 * k); pos.set(b, 6 * k + 3); col.set(c, 6 * k); col.set(c, 6 * k + 3);
-        k++;
-      });
-      this.geom.setDrawRange(0, 2 * k);
-      this.geom.attributes.position.needsUpdate = true;
-      this.geom.attributes.color.needsUpdate = true;
-    }
-  }
-
-  const vec = (arr, f, i) => {
-    const n = arr.shape[1], o = (f * n + i) * 3;
-    return [arr.data[o], arr.data[o + 1], arr.data[o + 2]];
-  };
-  const axisRow = (arr, f, i, r) => {
-    const n = arr.shape[1], o = ((f * n + i) * 3 + r) * 3;
-    return [arr.data[o], arr.data[o + 1], arr.data[o + 2]];
-  };
-  const along = (p, d, s) => [p[0] + s * d[0], p[1] + s * d[1], p[2] + s * d[2]];
-
-  // Spheres and planes: one mesh each, moved per frame, hidden where not finite.
-  class MeshLayer {
-    constructor(scene, opacity) {
-      const a = scene.a;
-      this.a = a;
-      this.object = new THREE.Group();
-      this.spheres = [];
-      this.planes = [];
-      const K = a.sphere_centre.shape[1], P = a.plane_point.shape[1];
-      for (let k = 0; k < K; k++) {
-        const r = a.sphere_radius.data[k];
-        const m = new THREE.Mesh(new THREE.SphereGeometry(r, 16, 10),
-          new THREE.MeshBasicMaterial({ color: C.sphere, wireframe: true, transparent: true, opacity: 0.6 * opacity }));
-        this.spheres.push(m);
-        this.object.add(m);
-      }
-      for (let k = 0; k < P; k++) {
-        const m = new THREE.Mesh(new THREE.PlaneGeometry(AXIS.plane, AXIS.plane),
-          new THREE.MeshBasicMaterial({ color: C.plane, side: THREE.DoubleSide, transparent: true,
-            opacity: 0.45 * opacity, depthWrite: false }));
-        this.planes.push(m);
-        this.object.add(m);
-      }
-      this.z = new THREE.Vector3(0, 0, 1);
-    }
-    update(f) {
-      this.spheres.forEach((m, k) => {
-        const c = vec(this.a.sphere_centre, f, k);
-        m.visible = c.every(Number.isFinite);
-        if (m.visible) m.position.set(c[0], c[1], c[2]);
-      });
-      this.planes.forEach((m, k) => {
-        const p = vec(this.a.plane_point, f, k), n = vec(this.a.plane_normal, f, k);
-        m.visible = p.every(Number.isFinite) && n.every(Number.isFinite);
-        if (!m.visible) return;
-        m.position.set(p[0], p[1], p[2]);
-        m.quaternion.setFromUnitVectors(this.z, new THREE.Vector3(n[0], n[1], n[2]).normalize());
-      });
-    }
-  }
-
-  function buildLayers(scene, second) {
-    const a = scene.a;
-    const op = second ? 0.45 : 1.0;
-    const S = a.rP.shape[1], J = a.joint_centre.shape[1], L = a.ligament_origin.shape[1];
-    const M = a.measured.shape[1];
-    const cu = colour3(C.u), cw = colour3(C.w), cs = colour3(C.segment), cr = colour3(C.residual);
-    const cx = [colour3(C.X), colour3(C.Y), colour3(C.Z)], ce = [colour3(C.e1), colour3(C.e2), colour3(C.e3)];
-    const layers = {
-      measured: new PointLayer(a.measured, C.measured, 9, 1.0),
-      model: new PointLayer(a.model, second ? C.modelB : C.model, 5, 1.0),
-      residuals: new LineLayer(M, (f, push) => {
-        for (let i = 0; i < M; i++) push(vec(a.measured, f, i), vec(a.model, f, i), cr);
-      }, op),
-      unmatched: new PointLayer(a.unmatched, C.unmatched, 6, 1.0),
-      segments: new LineLayer(3 * S, (f, push) => {
-        for (let s = 0; s < S; s++) {
-          const p = vec(a.rP, f, s), d = vec(a.rD, f, s);
-          push(p, d, cs);
-          push(p, along(p, vec(a.u, f, s), AXIS.u), cu);
-          push(d, along(d, vec(a.w, f, s), AXIS.w), cw);
-        }
-      }, op),
-      frames: new LineLayer(3 * S, (f, push) => {
-        for (let s = 0; s < S; s++) {
-          const o = vec(a.frame_origin, f, s);
-          for (let r = 0; r < 3; r++) push(o, along(o, axisRow(a.frame_axes, f, s, r), AXIS.frame), cx[r]);
-        }
-      }, op),
-      joints: new PointLayer(a.joint_centre, C.joint, 9, op),
-      jcs: new LineLayer(3 * J, (f, push) => {
-        for (let j = 0; j < J; j++) {
-          const o = vec(a.joint_centre, f, j);
-          for (let r = 0; r < 3; r++) push(o, along(o, axisRow(a.jcs_axes, f, j, r), AXIS.jcs), ce[r]);
-        }
-      }, op),
-      ligaments: new LineLayer(L, (f, push) => {
-        for (let l = 0; l < L; l++) {
-          push(vec(a.ligament_origin, f, l), vec(a.ligament_insertion, f, l),
-            ligamentColour(a.ligament_error.data[f * L + l]));
-        }
-      }, 1.0),
-      contacts: new MeshLayer(scene, op),
-    };
-    // markers on top of the lines and meshes, the model's (smaller) on top of the measured ones
-    layers.model.object.material.depthTest = false;
-    layers.model.object.renderOrder = second ? 3 : 2;
-    layers.measured.object.material.depthTest = false;
-    layers.measured.object.renderOrder = 1;
-    layers.segmentPoints = new PointLayer(a.rP, C.segment, 5, op); // rP and rD drawn with the segments
-    layers.segmentPointsD = new PointLayer(a.rD, C.segment, 5, op);
-    return layers;
-  }
 
   // ------------------------------------------------------------------ three.js scenes and views
   const canvas = document.getElementById("canvas");
@@ -301,7 +88,11 @@
     if (name === "sagittal") camera.position.copy(target).addScaledVector(RIGHT, side * d);
     else if (name === "frontal") camera.position.copy(target).addScaledVector(FWD, d);
     else if (name === "transverse") camera.position.copy(target).addScaledVector(UP, d).addScaledVector(FWD, -1e-3);
-    else throw new Error("unknown camera preset " + name + ": sagittal, frontal or transverse");
+    else if (name === "oblique") {  // from the front and the side, 20 degrees above
+      const el = Math.PI / 9, az = Math.PI / 4;
+      camera.position.copy(target).addScaledVector(RIGHT, side * d * Math.cos(el) * Math.cos(az))
+        .addScaledVector(FWD, d * Math.cos(el) * Math.sin(az)).addScaledVector(UP, d * Math.sin(el));
+    } else throw new Error("unknown camera preset " + name + ": sagittal, frontal, transverse or oblique");
     controls.target.copy(target);
     camera.lookAt(target);
     controls.update();
@@ -372,11 +163,13 @@
   }
 
   // ------------------------------------------------------------------ play
-  let playing = false, speed = 1, playStart = 0, playFrom = 0, played = 0;
+  // the frame shown is the one the clock gives: frame = first + floor(seconds x rate x speed), frames
+  // skipped where drawing is slower than the trial's rate; `advanced` counts frames along the clock
+  let playing = false, speed = 1, playStart = 0, playFrom = 0, played = 0, advanced = 0, advancedAt = 0;
   const playBtn = document.getElementById("play");
   function play() {
     if (playing) return;
-    playing = true; playStart = performance.now(); playFrom = frame; played = 0;
+    playing = true; playStart = performance.now(); playFrom = frame; played = 0; advanced = 0; advancedAt = playStart;
     playBtn.textContent = "pause";
   }
   function pause() { playing = false; playBtn.textContent = "play"; }
@@ -385,149 +178,27 @@
     rafTimes.push(now);
     if (rafTimes.length > 600) rafTimes.shift();
     if (playing) {
-      const advanced = Math.floor(((now - playStart) / 1000) * RATE * speed);
-      const f = (playFrom + advanced) % F;
-      if (f !== frame) { played++; setFrame(f, true); }
+      const n = Math.floor(((now - playStart) / 1000) * RATE * speed);
+      const f = (playFrom + n) % F;
+      if (f !== frame) { played++; advanced = n; advancedAt = now; setFrame(f, true); }
     }
     if (dirty) render();
     requestAnimationFrame(loop);
   }
 
-  // ------------------------------------------------------------------ timeline
-  const timeline = document.getElementById("timeline");
-  const tctx = timeline.getContext("2d");
-  const timelineX = (f) => (F > 1 ? (f / (F - 1)) : 0.5) * timeline.clientWidth;
-  let timelineImage = null;
-  function drawTimeline() {
-    const w = timeline.clientWidth, h = timeline.clientHeight;
-    timeline.width = w; timeline.height = h;
-    tctx.fillStyle = "#ffffff"; tctx.fillRect(0, 0, w, h);
-    const bw = Math.max(1, w / F);
-    SCENES.forEach((s, k) => {
-      const y0 = (k * h) / SCENES.length, hh = h / SCENES.length;
-      for (let f = 0; f < F; f++) {
-        const code = s.a.result.data[f];
-        if (code === 0) continue;
-        tctx.fillStyle = RESULT_COLOURS[code] || "#000000";
-        tctx.fillRect(Math.floor(timelineX(f) - bw / 2), y0, Math.ceil(bw), hh);
-      }
-    });
-    timelineImage = tctx.getImageData(0, 0, w, h);
-    const legend = document.getElementById("timeline-legend");
-    legend.replaceChildren();
-    SCENES.forEach((s) => {
-      const counts = {};
-      for (let f = 0; f < F; f++) { const c = s.a.result.data[f]; if (c) counts[c] = (counts[c] || 0) + 1; }
-      const parts = Object.keys(counts).map((c) => `${counts[c]} frame(s) ${s.meta.result_names[c].split(" (")[0]}`);
-      const div = document.createElement("div");
-      div.textContent = (SCENES.length > 1 ? s.meta.model + ": " : "") + (parts.length ? parts.join("; ") :
-        `all ${F} frames solved`);
-      Object.keys(counts).forEach((c) => {
-        const sw = document.createElement("span");
-        sw.className = "swatch"; sw.style.background = RESULT_COLOURS[c] || "#000";
-        div.prepend(sw);
-      });
-      legend.append(div);
-    });
-  }
+  // ------------------------------------------------------------------ time line and joint-angle curves
+  const timeline = new window.GojaxCharts.Timeline(document.getElementById("timeline"),
+    document.getElementById("timeline-legend"), SCENES);
+  const curves = new window.GojaxCharts.Curves(document.getElementById("curves"), SCENES);
   function drawCursor() {
-    if (!timelineImage) drawTimeline();
-    tctx.putImageData(timelineImage, 0, 0);
-    tctx.fillStyle = "#000000";
-    tctx.fillRect(Math.round(timelineX(frame)) - 1, 0, 2, timeline.height);
-    drawCurvesCursor();
+    timeline.cursor(frame);
+    curves.cursor(frame);
   }
-  function seekTimeline(ev) {
-    const r = timeline.getBoundingClientRect();
-    setFrame(((ev.clientX - r.left) / r.width) * (F - 1));
-  }
-  timeline.addEventListener("mousedown", (ev) => { pause(); seekTimeline(ev); });
-  timeline.addEventListener("mousemove", (ev) => { if (ev.buttons & 1) seekTimeline(ev); });
-
-  // ------------------------------------------------------------------ joint-angle curves
-  const curves = document.getElementById("curves");
-  const cctx = curves.getContext("2d");
-  const ORDER = ["hip", "knee", "ankle"];
-  const COMPONENTS = ["FE", "AA", "IER"];
-  const COMPONENT_NAMES = { FE: "flexion (+)", AA: "adduction / inversion (+)", IER: "internal rotation (+)" };
-  const SIDE_COLOURS = { right: "#2ca02c", left: "#d62728", "": "#1f77b4" };
-  let curvesImage = null, panels = [];
-  function drawCurves() {
-    const w = curves.clientWidth, h = curves.clientHeight;
-    curves.width = w; curves.height = h;
-    cctx.fillStyle = "#ffffff"; cctx.fillRect(0, 0, w, h);
-    const roles = [];
-    SCENES.forEach((s) => s.meta.angle_info.forEach((i) => { if (!roles.includes(i.role)) roles.push(i.role); }));
-    roles.sort((a, b) => (ORDER.indexOf(a) + 1 || 99) - (ORDER.indexOf(b) + 1 || 99));
-    const cols = COMPONENTS.length, rows = Math.max(roles.length, 1);
-    const pw = w / cols, ph = h / rows, pad = { l: 34, r: 6, t: 14, b: 14 };
-    const t0 = A.a.time.data[0], t1 = A.a.time.data[F - 1] > t0 ? A.a.time.data[F - 1] : t0 + 1;
-    panels = [];
-    cctx.font = "11px system-ui, sans-serif";
-    roles.forEach((role, ri) => COMPONENTS.forEach((comp, ci) => {
-      const x0 = ci * pw + pad.l, y0 = ri * ph + pad.t, iw = pw - pad.l - pad.r, ih = ph - pad.t - pad.b;
-      const lines = [];
-      SCENES.forEach((s, si) => s.meta.angle_info.forEach((info, k) => {
-        if (info.role === role && info.component === comp) lines.push({ s: s, si: si, k: k, side: info.side });
-      }));
-      let lo = Infinity, hi = -Infinity;
-      lines.forEach((ln) => {
-        const d = ln.s.a.angles.data, A_ = ln.s.a.angles.shape[1];
-        for (let f = 0; f < F; f++) { const v = d[f * A_ + ln.k]; if (Number.isFinite(v)) { lo = Math.min(lo, v); hi = Math.max(hi, v); } }
-      });
-      if (!Number.isFinite(lo)) { lo = -1; hi = 1; }
-      if (hi - lo < 2) { const m = (hi + lo) / 2; lo = m - 1; hi = m + 1; }
-      const X = (t) => x0 + ((t - t0) / (t1 - t0)) * iw, Y = (v) => y0 + ih - ((v - lo) / (hi - lo)) * ih;
-      cctx.strokeStyle = "#dddddd"; cctx.strokeRect(x0, y0, iw, ih);
-      if (lo < 0 && hi > 0) { cctx.beginPath(); cctx.moveTo(x0, Y(0)); cctx.lineTo(x0 + iw, Y(0)); cctx.stroke(); }
-      cctx.fillStyle = "#333333";
-      cctx.fillText(`${role} ${comp} ${COMPONENT_NAMES[comp] || ""} (deg)`, x0, y0 - 3);
-      cctx.fillText(hi.toFixed(0), x0 - 30, y0 + 9);
-      cctx.fillText(lo.toFixed(0), x0 - 30, y0 + ih);
-      lines.forEach((ln) => {
-        const d = ln.s.a.angles.data, A_ = ln.s.a.angles.shape[1];
-        cctx.strokeStyle = SIDE_COLOURS[ln.side] || "#1f77b4";
-        cctx.setLineDash(ln.si > 0 ? [4, 3] : []);
-        cctx.lineWidth = 1.3;
-        cctx.beginPath();
-        let pen = false;
-        for (let f = 0; f < F; f++) {
-          const v = d[f * A_ + ln.k];
-          if (!Number.isFinite(v)) { pen = false; continue; }
-          const x = X(ln.s.a.time.data[f]), y = Y(v);
-          if (pen) cctx.lineTo(x, y); else cctx.moveTo(x, y);
-          pen = true;
-        }
-        cctx.stroke();
-      });
-      cctx.setLineDash([]); cctx.lineWidth = 1;
-      panels.push({ x0: x0, y0: y0, iw: iw, ih: ih, X: X });
-    }));
-    if (SCENES.length > 1) {
-      cctx.fillStyle = "#333333";
-      cctx.fillText(SCENES.map((s, k) => `${s.meta.model}: ${k ? "dashed" : "solid"}`).join("   "), w - 220, 11);
-    }
-    curvesImage = cctx.getImageData(0, 0, w, h);
-  }
-  function drawCurvesCursor() {
-    if (!curvesImage) drawCurves();
-    cctx.putImageData(curvesImage, 0, 0);
-    cctx.strokeStyle = "#000000";
-    const t = A.a.time.data[frame];
-    panels.forEach((p) => {
-      const x = Math.round(p.X(t)) + 0.5;
-      cctx.beginPath(); cctx.moveTo(x, p.y0); cctx.lineTo(x, p.y0 + p.ih); cctx.stroke();
-    });
-  }
-  curves.addEventListener("mousedown", (ev) => {
-    const r = curves.getBoundingClientRect(), x = ev.clientX - r.left;
-    const p = panels.find((q) => x >= q.x0 && x <= q.x0 + q.iw);
-    if (!p) return;
-    const t0 = A.a.time.data[0], t1 = A.a.time.data[F - 1];
-    const t = t0 + ((x - p.x0) / p.iw) * (t1 - t0);
-    let best = 0;
-    for (let f = 0; f < F; f++) if (Math.abs(A.a.time.data[f] - t) < Math.abs(A.a.time.data[best] - t)) best = f;
-    pause(); setFrame(best);
+  timeline.canvas.addEventListener("mousedown", (ev) => { pause(); setFrame(timeline.frameAt(ev.clientX)); });
+  timeline.canvas.addEventListener("mousemove", (ev) => { if (ev.buttons & 1) setFrame(timeline.frameAt(ev.clientX)); });
+  curves.canvas.addEventListener("mousedown", (ev) => {
+    const f = curves.frameAt(ev.clientX);
+    if (f !== null) { pause(); setFrame(f); }
   });
 
   // ------------------------------------------------------------------ hover: the nearest marker on screen
@@ -657,7 +328,7 @@
     else if (ev.key === "Home") { pause(); setFrame(0); }
     else if (ev.key === "End") { pause(); setFrame(F - 1); }
   });
-  window.addEventListener("resize", () => { timelineImage = null; curvesImage = null; drawCursor(); render(); });
+  window.addEventListener("resize", () => { timeline.image = null; curves.image = null; drawCursor(); render(); });
 
   // ------------------------------------------------------------------ the API the tests drive
   window.gojaxView = {
@@ -679,8 +350,11 @@
       pv: pv().elements.slice(), viewports: views.map((_, k) => viewport(k)),
       canvas: [canvas.clientWidth, canvas.clientHeight], dpr: renderer.getPixelRatio(),
     }),
-    timelineX: timelineX,
-    stats: () => ({ renders: renders, played: played, rafTimes: rafTimes.slice() }),
+    timelineX: (f) => timeline.x(f),
+    // renders; frames shown while playing; frames along the clock at the last one shown, and the
+    // seconds from play() to it; the times of the last 600 animation frames (ms)
+    stats: () => ({ renders: renders, shown: played, advanced: advanced, seconds: (advancedAt - playStart) / 1000,
+      speed: speed, rafTimes: rafTimes.slice() }),
     revision: THREE.REVISION,
   };
   preset("sagittal");
