@@ -20,7 +20,7 @@ from test_cli_solve import files  # noqa: F401  (the synthetic static, walk and 
 
 import gojax as gj
 from gojax.cli import main
-from gojax.solver import IMPLAUSIBLE, NOT_CONVERGED
+from gojax.solver import IMPLAUSIBLE, NOT_CONVERGED, TOO_FEW_MARKERS
 
 pytestmark = pytest.mark.xdist_group("view")
 
@@ -258,34 +258,44 @@ def test_markers_are_drawn_where_python_projects_them(browser, page_file, scene)
 
 
 def test_ligaments_joints_and_time_line_flags(browser, solved, scene, tmp_path):
-    """A ligament 5 mm too long is red, the others grey; unsolved and implausible frames marked."""
-    arrays = dict(scene.arrays)
+    """A ligament 5 mm too long is red, the others grey; a frame without q (too few markers) draws no
+    model; frames unsolved, not converged and implausible are marked on the time line."""
+    model, trial, sol, _ = solved
+    q = np.array(sol.q)
+    q[10] = np.nan
+    unsolved = gj.view.build_scene(model, trial, q)  # frame 10: result TOO_FEW_MARKERS, everything NaN
+    assert unsolved["result"][10] == TOO_FEW_MARKERS and np.isnan(unsolved["model"][10]).all()
+    arrays = dict(unsolved.arrays)
     err = arrays["ligament_error"].copy()
     err[:, 0] = 5.0
     result = arrays["result"].copy()
-    result[10], result[20] = NOT_CONVERGED, IMPLAUSIBLE
-    flagged = dataclasses.replace(scene, arrays={**arrays, "ligament_error": err, "result": result})
-    path = gj.view.write_page(tmp_path / "flags.html", flagged)
-    pg = Page(browser, path)
+    result[15], result[20] = NOT_CONVERGED, IMPLAUSIBLE
+    flagged = dataclasses.replace(unsolved, arrays={**arrays, "ligament_error": err, "result": result})
+    pg = Page(browser, gj.view.write_page(tmp_path / "flags.html", flagged))
+    pg.js("gojaxView.setFollow(false)")
     pg.js("gojaxView.setFrame(30)")
     pg.only("ligaments")
     img = pg.canvas()
-    mid = (scene["ligament_origin"][30] + scene["ligament_insertion"][30]) / 2
-    px = pg.pixels(mid)
+    px = pg.pixels((scene["ligament_origin"][30] + scene["ligament_insertion"][30]) / 2)  # midpoints
     assert _near(img, px[0], LIG_RED, r=1), "the ligament 5 mm too long is not red"
     assert all(_near(img, p, LIG_GREY, r=1) for p in px[1:]), "ligaments of the right length are not grey"
     pg.only("joints")
     img = pg.canvas()
     assert all(_near(img, p, (0, 0, 0)) for p in pg.pixels(scene["joint_centre"][30]))
-    tl = _image(pg.page.locator("#timeline").screenshot())
-    row = tl[tl.shape[0] // 2]
-    for f, colour in ((10, (214, 39, 40)), (20, (255, 153, 0))):
+    pg.js("gojaxView.setFrame(10)")
+    pg.only("model", "joints", "segments", "ligaments", "contacts", "frames", "jcs", "measured")
+    img = pg.canvas()
+    assert _count(img, MODEL) == 0 and all(_near(img, p, MEASURED) for p in pg.pixels(scene["measured"][10]))
+    assert "fewer than 3" in pg.page.locator("#status").inner_text()
+    row = _image(pg.page.locator("#timeline").screenshot())[8]  # the middle row of the 16-pixel bar
+    for f, colour in ((10, (158, 158, 158)), (15, (214, 39, 40)), (20, (255, 153, 0))):
         x = pg.js(f"gojaxView.timelineX({f})")
         assert _near(row[None], (x, 0), colour, r=1), f"frame {f} not marked on the time line"
     width = pg.js("document.getElementById('timeline').clientWidth")
-    assert _count(row[None], (214, 39, 40)) <= width / 60 + 2  # frame 10 alone: one bar, a 60th of the width
+    assert _count(row[None], (214, 39, 40)) <= width / 60 + 2  # frame 15 alone: one bar, a 60th of the width
     legend = pg.page.locator("#timeline-legend").inner_text()
     assert "1 frame(s) not converged" in legend and "1 frame(s) converged, implausible fit" in legend
+    assert "1 frame(s) a segment had fewer than 3" in legend
     pg.close()
 
 

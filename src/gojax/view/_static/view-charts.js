@@ -109,12 +109,16 @@ window.GojaxCharts = (function () {
         sides.add(i.side);
       }));
       roles.sort((a, b) => (ORDER.indexOf(a) + 1 || 99) - (ORDER.indexOf(b) + 1 || 99));
-      const pw = w / COMPONENTS.length, ph = h / Math.max(roles.length, 1), pad = { l: 34, r: 6, t: 14, b: 14 };
+      const notes = [];
+      if (sides.has("right") && sides.has("left")) notes.push("right: green, left: red");
+      if (this.scenes.length > 1) notes.push(this.scenes.map((s, k) => `${s.meta.model}: ${k ? "dashed" : "solid"}`).join(", "));
+      const top = notes.length ? 14 : 0; // a line for the notes above the panels
+      const pw = w / COMPONENTS.length, ph = (h - top) / Math.max(roles.length, 1), pad = { l: 34, r: 6, t: 14, b: 14 };
       const t0 = time[0], t1 = time[F - 1] > t0 ? time[F - 1] : t0 + 1;
       this.panels = [];
       ctx.font = "11px system-ui, sans-serif";
       roles.forEach((role, ri) => COMPONENTS.forEach((comp, ci) => {
-        const x0 = ci * pw + pad.l, y0 = ri * ph + pad.t, iw = pw - pad.l - pad.r, ih = ph - pad.t - pad.b;
+        const x0 = ci * pw + pad.l, y0 = top + ri * ph + pad.t, iw = pw - pad.l - pad.r, ih = ph - pad.t - pad.b;
         const lines = this.lines(role, comp);
         const [lo, hi] = this.range(lines);
         const X = (t) => x0 + ((t - t0) / (t1 - t0)) * iw, Y = (v) => y0 + ih - ((v - lo) / (hi - lo)) * ih;
@@ -142,9 +146,6 @@ window.GojaxCharts = (function () {
         ctx.setLineDash([]); ctx.lineWidth = 1;
         this.panels.push({ x0: x0, y0: y0, iw: iw, ih: ih, X: X, t0: t0, t1: t1 });
       }));
-      const notes = [];
-      if (sides.has("right") && sides.has("left")) notes.push("right: green, left: red");
-      if (this.scenes.length > 1) notes.push(this.scenes.map((s, k) => `${s.meta.model}: ${k ? "dashed" : "solid"}`).join(", "));
       ctx.fillStyle = "#333333";
       ctx.textAlign = "right";
       ctx.fillText(notes.join("; "), w - 6, 11);

@@ -82,7 +82,7 @@
   const centreAt = (f) => new THREE.Vector3().fromArray(A.a.centre.data, 3 * f);
   function preset(name) {
     const target = centreAt(frame);
-    const d = 2.6;
+    const d = 3.0;
     const side = A.meta.side === "left" ? -1 : 1;
     camera.up.copy(UP);
     if (name === "sagittal") camera.position.copy(target).addScaledVector(RIGHT, side * d);
@@ -282,15 +282,17 @@
     }
     if (!SCENES.some((s) => s.meta.ligament_names.length)) document.getElementById("ligament-legend").style.display = "none";
     const ms = document.getElementById("markerset");
-    SCENES.forEach((s) => {
+    const key = (s) => JSON.stringify([s.meta.marker_labels, s.meta.unmatched_labels, s.meta.unmatched_why]);
+    const same = SCENES.every((s) => key(s) === key(A)); // two models of one trial: one check
+    (same ? [A] : SCENES).forEach((s) => {
       const head = document.createElement("div");
       const n = s.meta.marker_labels.length, u = s.meta.unmatched_labels.length;
-      head.textContent = (SCENES.length > 1 ? s.meta.model + ": " : "") +
+      head.textContent = (same ? "" : s.meta.model + ": ") +
         `${n} labels matched (hover a marker for its name and role); ${u} not used` + (u ? ":" : ".");
       ms.append(head);
       if (u) {
         const ul = document.createElement("ul");
-        ul.id = "unmatched";
+        ul.className = "unmatched";
         s.meta.unmatched_labels.forEach((lab, k) => {
           const li = document.createElement("li"), why = document.createElement("span");
           why.className = "why"; why.textContent = " " + s.meta.unmatched_why[k];
