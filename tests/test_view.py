@@ -132,12 +132,18 @@ def test_scene_of_both_limbs_from_q_and_its_file(tmp_path):
         gj.view.read_scene(tmp_path / "nothing")
 
 
-def test_page_of_1000_frames_is_under_10_mb():
-    """The page's size is that of its arrays (float32 base64) and of three.js: it depends on the frames,
-    markers, segments and mechanisms, not on how q was found, so the true q of the synthetic trial gives
-    the size of a solved one (both limbs, PPS: the largest model gojax solve writes by default)."""
+@pytest.fixture(scope="module")
+def long_page(tmp_path_factory):
+    """The page of a 1000-frame PPS walk of both limbs (the largest model gojax solve writes by default).
+    Its size is that of its arrays (float32 base64) and of three.js: it depends on the frames, markers,
+    segments and mechanisms, not on how q was found, so the true q gives the size of a solved trial."""
     model, trial, truth = gj.synthetic.walking_trial("PPS", n_frames=1000, noise_mm=1.0, side="both")
-    html = gj.view.page(gj.view.build_scene(model, trial, truth.q))
+    path = gj.view.write_page(tmp_path_factory.mktemp("long") / "long.html", gj.view.build_scene(model, trial, truth.q))
+    return path, trial
+
+
+def test_page_of_1000_frames_is_under_10_mb(long_page):
+    html = long_page[0].read_text(encoding="utf-8")
     size = len(html.encode("utf-8"))
     assert size < 10e6, f"{size / 1e6:.1f} MB"
     assert "three.js authors" in html  # its licence, in the page
@@ -370,9 +376,8 @@ def test_two_models_side_by_side_and_overlaid(browser, solved, scene, tmp_path):
         gj.view.page([scene, gj.view.build_scene(model, trial.frames(0, 30), truth.q[:30])])
 
 
-def test_page_of_1000_frames_plays_at_the_trial_rate(browser, tmp_path):
-    model, trial, truth = gj.synthetic.walking_trial("PPS", n_frames=1000, noise_mm=1.0, side="both")
-    path = gj.view.write_page(tmp_path / "long.html", gj.view.build_scene(model, trial, truth.q))
+def test_page_of_1000_frames_plays_at_the_trial_rate(browser, long_page):
+    path, trial = long_page
     pg = Page(browser, path)
     stats = _play(pg, 1.5)
     print(

@@ -15,29 +15,11 @@ window.GojaxCharts = (function () {
       this.scenes = scenes;
       this.F = scenes[0].a.time.shape[0];
       this.image = null;
+      this.drawLegend();
     }
-    x(f) {
-      return (this.F > 1 ? f / (this.F - 1) : 0.5) * this.canvas.clientWidth;
-    }
-    frameAt(clientX) {
-      const r = this.canvas.getBoundingClientRect();
-      return ((clientX - r.left) / r.width) * (this.F - 1);
-    }
-    draw() {
-      const c = this.canvas, ctx = this.ctx, F = this.F, n = this.scenes.length;
-      const w = c.clientWidth, h = c.clientHeight;
-      c.width = w; c.height = h;
-      ctx.fillStyle = "#ffffff"; ctx.fillRect(0, 0, w, h);
-      const bw = Math.max(1, w / F);
-      this.scenes.forEach((s, k) => {
-        for (let f = 0; f < F; f++) {
-          const code = s.a.result.data[f];
-          if (code === 0) continue;
-          ctx.fillStyle = RESULT_COLOURS[code] || "#000000";
-          ctx.fillRect(Math.floor(this.x(f) - bw / 2), (k * h) / n, Math.ceil(bw), h / n);
-        }
-      });
-      this.image = ctx.getImageData(0, 0, w, h);
+    // the count of frames of each result code, per scene, in words
+    drawLegend() {
+      const F = this.F, n = this.scenes.length;
       this.legend.replaceChildren();
       this.scenes.forEach((s) => {
         const counts = {};
@@ -53,8 +35,34 @@ window.GojaxCharts = (function () {
         this.legend.append(div);
       });
     }
+    x(f) {
+      return (this.F > 1 ? f / (this.F - 1) : 0.5) * this.canvas.clientWidth;
+    }
+    frameAt(clientX) {
+      const r = this.canvas.getBoundingClientRect();
+      return ((clientX - r.left) / r.width) * (this.F - 1);
+    }
+    draw() {
+      const c = this.canvas, ctx = this.ctx, F = this.F, n = this.scenes.length;
+      const w = c.clientWidth, h = c.clientHeight;
+      this.image = null;
+      if (!w || !h) return; // not laid out (a hidden page, a resize in progress): drawn when it is
+      c.width = w; c.height = h;
+      ctx.fillStyle = "#ffffff"; ctx.fillRect(0, 0, w, h);
+      const bw = Math.max(1, w / F);
+      this.scenes.forEach((s, k) => {
+        for (let f = 0; f < F; f++) {
+          const code = s.a.result.data[f];
+          if (code === 0) continue;
+          ctx.fillStyle = RESULT_COLOURS[code] || "#000000";
+          ctx.fillRect(Math.floor(this.x(f) - bw / 2), (k * h) / n, Math.ceil(bw), h / n);
+        }
+      });
+      this.image = ctx.getImageData(0, 0, w, h);
+    }
     cursor(frame) {
       if (!this.image) this.draw();
+      if (!this.image) return;
       this.ctx.putImageData(this.image, 0, 0);
       this.ctx.fillStyle = "#000000";
       this.ctx.fillRect(Math.round(this.x(frame)) - 1, 0, 2, this.canvas.height);
@@ -101,6 +109,8 @@ window.GojaxCharts = (function () {
     draw() {
       const c = this.canvas, ctx = this.ctx, F = this.F, time = this.time;
       const w = c.clientWidth, h = c.clientHeight;
+      this.image = null;
+      if (!w || !h) return; // not laid out (a hidden page, a resize in progress): drawn when it is
       c.width = w; c.height = h;
       ctx.fillStyle = "#ffffff"; ctx.fillRect(0, 0, w, h);
       const roles = [], sides = new Set();
@@ -154,6 +164,7 @@ window.GojaxCharts = (function () {
     }
     cursor(frame) {
       if (!this.image) this.draw();
+      if (!this.image) return;
       const ctx = this.ctx, t = this.time[frame];
       ctx.putImageData(this.image, 0, 0);
       ctx.strokeStyle = "#000000";

@@ -97,7 +97,7 @@
     camera.lookAt(target);
     controls.update();
     lastCentre = target.clone();
-    requestRender();
+    render();
   }
   let lastCentre = centreAt(0);
 
@@ -119,6 +119,7 @@
   let renders = 0;
   function requestRender() { dirty = true; }
   function render() {
+    if (!canvas.clientWidth || !canvas.clientHeight) { dirty = true; return; } // not laid out yet
     resize();
     renderer.setScissorTest(views.length > 1);
     views.forEach((v, k) => {
