@@ -175,7 +175,10 @@ class Page:
         self.page = browser.new_page(viewport=VIEWPORT, device_scale_factor=1)
         self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
         self.page.on("pageerror", lambda e: self.errors.append(f"uncaught: {e}"))
-        self.page.goto(Path(path).resolve().as_uri())
+        self.url = Path(path).resolve().as_uri()
+        self.requests = []  # every request the page makes: only itself (it opens offline)
+        self.page.on("request", lambda r: self.requests.append(r.url))
+        self.page.goto(self.url)
         self.page.wait_for_function("window.gojaxView && window.gojaxView.ready", timeout=30_000)
 
     def js(self, code):
@@ -200,9 +203,10 @@ class Page:
         return np.c_[x + (ndc[:, 0] + 1) / 2 * w, y + (1 - ndc[:, 1]) / 2 * h]
 
     def close(self):
-        errors = list(self.errors)
+        errors, outside = list(self.errors), [u for u in self.requests if u != self.url]
         self.page.close()
         assert not errors, f"JavaScript errors: {errors}"
+        assert not outside, f"the page loaded {outside}: it must hold everything itself"
 
 
 def _image(png: bytes) -> np.ndarray:

@@ -3,30 +3,30 @@
 A :class:`Scene` holds what the page plays, computed once in Python from the model and ``q``, so that
 the page draws and never computes kinematics itself (what it shows is what gojax computed):
 
-========================  ==============  ===================================================================
-array                     shape           meaning (metres in the laboratory frame unless said)
-========================  ==============  ===================================================================
-``time``                  ``[F]``         seconds (float64)
-``result``                ``[F]``         the solver's result code per frame (:data:`gojax.RESULT_NAMES`)
-``measured``              ``[F, M, 3]``   the trial's markers of the model's labels (NaN: missing)
-``model``                 ``[F, M, 3]``   the model's markers at ``q`` (NaN: frame not solved)
-``unmatched``             ``[F, E, 3]``   the trial's markers that the model does not use
-``rP``, ``rD``            ``[F, S, 3]``   each segment's proximal and distal points
-``u``, ``w``              ``[F, S, 3]``   each segment's unit vectors u (at rP) and w (at rD)
-``frame_origin``          ``[F, S, 3]``   origin of each segment's anatomical frame (rP)
-``frame_axes``            ``[F, S, 3, 3]``  its X, Y, Z axes (rows; unit vectors): Buv, Buw for a foot
-``joint_centre``          ``[F, J, 3]``   each joint's centre: the origin of its distal JCS frame
-``jcs_axes``              ``[F, J, 3, 3]``  the JCS axes e1 (proximal Z), e2 (floating), e3 (distal long axis)
-``ligament_origin``       ``[F, L, 3]``   each ligament's origin, on its origin segment
-``ligament_insertion``    ``[F, L, 3]``   its insertion, on the other segment
-``ligament_error``        ``[F, L]``      its length minus the model's constant length (mm)
-``sphere_centre``         ``[F, K, 3]``   each contact sphere's centre
-``sphere_radius``         ``[K]``         its radius (m)
-``plane_point``           ``[F, P, 3]``   each contact plane's point nearest its sphere's centre
-``plane_normal``          ``[F, P, 3]``   its unit normal
-``centre``                ``[F, 3]``      the mean of the measured markers (what the camera follows)
-``angles``                ``[F, A]``      joint angles (degrees, clinical signs of :mod:`gojax.kinematics`)
-========================  ==============  ===================================================================
+======================  ================  ==========================================================================
+array                   shape             meaning (metres in the laboratory frame unless said)
+======================  ================  ==========================================================================
+``time``                ``[F]``           seconds (float64)
+``result``              ``[F]``           the solver's result code per frame (:data:`gojax.RESULT_NAMES`)
+``measured``            ``[F, M, 3]``     the trial's markers of the model's labels (NaN: missing)
+``model``               ``[F, M, 3]``     the model's markers at ``q`` (NaN: frame not solved)
+``unmatched``           ``[F, E, 3]``     the trial's markers that the model does not use
+``rP``, ``rD``          ``[F, S, 3]``     each segment's proximal and distal points
+``u``, ``w``            ``[F, S, 3]``     each segment's unit vectors u (at rP) and w (at rD)
+``frame_origin``        ``[F, S, 3]``     origin of each segment's anatomical frame (rP)
+``frame_axes``          ``[F, S, 3, 3]``  its X, Y, Z axes (rows; unit vectors): Buv, Buw for a foot
+``joint_centre``        ``[F, J, 3]``     each joint's centre: the origin of its distal JCS frame
+``jcs_axes``            ``[F, J, 3, 3]``  the JCS axes e1 (proximal Z), e2 (floating), e3 (distal long axis), rows
+``ligament_origin``     ``[F, L, 3]``     each ligament's origin, on its origin segment
+``ligament_insertion``  ``[F, L, 3]``     its insertion, on the other segment
+``ligament_error``      ``[F, L]``        its length minus the model's constant length (mm)
+``sphere_centre``       ``[F, K, 3]``     each contact sphere's centre
+``sphere_radius``       ``[K]``           its radius (m)
+``plane_point``         ``[F, P, 3]``     each contact plane's point nearest its sphere's centre (the contact point)
+``plane_normal``        ``[F, P, 3]``     its unit normal
+``centre``              ``[F, 3]``        the mean of the measured markers (what the camera follows)
+``angles``              ``[F, A]``        joint angles (degrees, clinical signs of :mod:`gojax.kinematics`)
+======================  ================  ==========================================================================
 
 and ``meta``, a JSON-friendly dict of names (labels, segments, joints, ligaments, angles), the
 marker-set check (labels the model does not use and why, each used label's role), the lab's up and
@@ -182,7 +182,7 @@ def _joint_axes(model, q):
     return _stack(centres, F, (3,)), _stack(axes, F, (3, 3))
 
 
-def _directions(kin, model) -> dict:
+def _directions(kin) -> dict:
     """The lab's up, walking and right directions (unit, lab coordinates) for the camera presets:
     the trial's progression frame, or the standard frame's (X anterior, Y up, Z right)."""
     P = kin.progression if kin.progression is not None else np.eye(3)
@@ -291,7 +291,7 @@ def build_scene(model, trial, sol, *, calibration=None, summary=None, title: str
         "angle_names": angle_names,
         "angle_info": angle_info,
         "result_names": {str(k): v for k, v in RESULT_NAMES.items()},
-        "directions": _directions(kin, model),
+        "directions": _directions(kin),
     }
     return Scene(arrays=arrays, meta=meta)
 
