@@ -62,7 +62,9 @@ def _slsqp_functions(model):
     compiled once per model (the frame's markers are an argument, not a constant)."""
     w = jnp.asarray(model.marker_weights)
     fj = jax.jit(
-        jax.value_and_grad(lambda x, mk: 0.5 * jnp.sum(w[:, None] * gj.marker_residuals(model, x.reshape(4, 12), mk) ** 2))
+        jax.value_and_grad(
+            lambda x, mk: 0.5 * jnp.sum(w[:, None] * gj.marker_residuals(model, x.reshape(4, 12), mk) ** 2)
+        )
     )
     cj = jax.jit(lambda x: gj.constraints(model, x.reshape(4, 12)))
     jj = jax.jit(jax.jacfwd(lambda x: gj.constraints(model, x.reshape(4, 12))))

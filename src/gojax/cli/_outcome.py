@@ -25,6 +25,7 @@ RESULT_FILES = (
     "kinematics.mot",
     "angles.png",
     "summary.json",
+    "scene.npz",
     "vendor_comparison.png",
     "report.pdf",
     "report.png",
