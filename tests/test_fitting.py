@@ -42,6 +42,10 @@ from gojax.fitting._losses import MarkerProblem, residuals
 from gojax.model import REFERENCE_SHANK_LENGTH, mechanism_joint
 from gojax.solver import as_marker_array, solve_arrays
 
+# one worker runs the module: its fits share compiled programs (a fit of the same parameters on
+# trials of the same size is one program), which two workers would each compile
+pytestmark = pytest.mark.xdist_group("fitting")
+
 SOLVER = gj.Solver()
 LIGAMENTS = ("ACL", "PCL", "MCL")
 N_RECOVERY = 120  # frames of the noiseless recovery trials

@@ -22,7 +22,7 @@ import optimistix as optx
 from .._errors import InputError
 from ._losses import FAIL_PENALTY_MM, n_data, residuals
 
-__all__ = ["optimiser", "run"]
+__all__ = ["optimiser", "run", "evaluate", "loop"]
 
 
 def optimiser(optimizer, rtol: float, atol: float):
@@ -64,18 +64,22 @@ def _progress(show, k, n, loss, data, reg, failed, accepted):
     )
 
 
-def _run(solver, fn, p0, prob, steps: int, progress):
-    """Optimise: ``solver.init`` then ``solver.step`` / ``terminate`` until done or ``steps``.
+def _evaluate(y, prob):
+    """Diagnostics at ``y`` and the Jacobian of the data residuals there (the Gauss-Newton
+    Hessian and the identifiability use it)."""
+    nd = n_data(prob)
+    _, lin, aux = jax.linearize(lambda z: residuals(z, prob), y, has_aux=True)
+    return aux, jax.vmap(lin, out_axes=1)(jnp.eye(y.shape[0], dtype=y.dtype))[:nd]
 
-    Returns ``(p, n_steps, converged, history, J, diagnostics at p0, diagnostics at p, use)``:
-    ``J`` is the Jacobian of the data residuals at ``p`` and ``use`` the frames (path poses)
-    solvable with the starting constants, the only ones in the loss.
-    """
+
+evaluate = eqx.filter_jit(_evaluate)
+
+
+def _loop(solver, fn, p0, prob, steps: int, progress):
+    """``solver.init`` then ``solver.step`` / ``terminate`` under ``lax.while_loop`` until done
+    or ``steps``: ``(p, n_steps, converged, history)``."""
     nd = n_data(prob)
     n_pen = int(prob.use.shape[0])
-    # frames (path poses) solvable with the starting constants, as this very code solves them
-    _, aux_start = residuals(p0, prob)
-    prob = eqx.tree_at(lambda pr: pr.use, prob, prob.use & aux_start["converged"])
     least_squares = isinstance(solver, optx.AbstractLeastSquaresSolver)
     f_struct, aux_struct = eqx.filter_eval_shape(fn, p0, prob)
     options = {}
@@ -115,16 +119,27 @@ def _run(solver, fn, p0, prob, steps: int, progress):
     nan = jnp.full(steps, jnp.nan)
     hist0 = {"loss": nan, "data": nan, "reg": nan, "accepted": jnp.zeros(steps, bool)}
     k, y, _, done, hist = jax.lax.while_loop(cond, body, (0, p0, dyn_state, jnp.array(False), hist0))
-
-    # diagnostics and Jacobian of the data residuals (Gauss-Newton Hessian, identifiability)
-    # at the start and at the optimum: one traced copy, mapped twice
-    def evaluate(yy):
-        _, lin, aux = jax.linearize(lambda z: residuals(z, prob), yy, has_aux=True)
-        return aux, jax.vmap(lin, out_axes=1)(jnp.eye(yy.shape[0], dtype=yy.dtype))[:nd]
-
-    aux01, J01 = jax.lax.map(evaluate, jnp.stack([p0, y]))
-    first, last = (jax.tree_util.tree_map(lambda a, i=i: a[i], aux01) for i in (0, 1))
-    return y, k, done, hist, J01[1], first, last, prob.use
+    return y, k, done, hist
 
 
-run = eqx.filter_jit(_run)
+loop = eqx.filter_jit(_loop)
+
+
+def run(solver, fn, p0, prob, steps: int, progress):
+    """Optimise: ``solver.init`` then ``solver.step`` / ``terminate`` until done or ``steps``.
+
+    Returns ``(p, n_steps, converged, history, J, diagnostics at p0, diagnostics at p, use)``:
+    ``J`` is the Jacobian of the data residuals at ``p`` and ``use`` the frames (path poses)
+    solvable with the starting constants, the only ones in the loss.
+
+    Two compiled programs, each holding one copy of the whole-trial solve (which is what takes
+    long to compile): the optimiser's loop, and :func:`evaluate`, which finds the frames
+    solvable at the start and gives the diagnostics and the Jacobian at the start and at the
+    optimum (three calls of one program).
+    """
+    start, _ = evaluate(p0, prob)
+    prob = eqx.tree_at(lambda pr: pr.use, prob, prob.use & start["converged"])
+    y, k, done, hist = loop(solver, fn, p0, prob, steps, progress)
+    first, _ = evaluate(p0, prob)
+    last, J = evaluate(y, prob)
+    return y, k, done, hist, J, first, last, prob.use

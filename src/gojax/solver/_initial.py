@@ -15,6 +15,7 @@ several concurrent SVD kernels have deadlocked XLA's CPU thread pool).
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -123,9 +124,15 @@ def initial_guess(model: Model, markers: Float[Array, "F M 3"], weights: Float[A
     whether the segment's pose was determined by its visible markers (``[F, S]`` bool).
 
     ``weights`` must be zero where a marker is missing; missing positions may hold
-    any finite value.
+    any finite value. Compiled (once per model structure and array shapes), so that a call
+    outside ``jax.jit`` does not run, and compile, operation by operation.
     """
     check_segments_have_markers(model)
+    return _initial_guess(model, markers, weights)
+
+
+@eqx.filter_jit
+def _initial_guess(model: Model, markers, weights):
     m0 = jnp.where(jnp.isfinite(markers), markers, 0.0)
     return initial_pose(model, marker_moments(model, m0, weights))
 

@@ -150,11 +150,13 @@ def group_jacobians(model: Model, q: Float[Array, "F S 12"], c: Float[Array, "F 
     return out
 
 
+@eqx.filter_jit
 def joint_jacobian(model: Model, q: Float[Array, "F S 12"], c: Float[Array, "F S 3"]):
     """Joint-constraint residuals ``[F, Cj]`` and their Jacobian ``[F, Cj, S, 6]`` with
     respect to the segment motions ``xi`` about the centroids ``c`` (model order):
     reverse-mode autodiff of each group of primitives with respect to the natural
-    coordinates of the segments it touches, then :func:`_gradient_to_motion`."""
+    coordinates of the segments it touches, then :func:`_gradient_to_motion`. Compiled
+    (once per model structure and array shapes)."""
     F, S = q.shape[:2]
     groups = group_jacobians(model, q, c)
     if not groups:
