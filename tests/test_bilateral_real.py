@@ -128,3 +128,21 @@ def _asis_obliquity_against_opensim(trial, ik) -> float:
     r, lft = trial.select(["R.ASIS"])[:, 0], trial.select(["L.ASIS"])[:, 0]
     obl = np.degrees(np.arcsin((r[:, 1] - lft[:, 1]) / np.linalg.norm(r - lft, axis=1)))
     return float(np.corrcoef(np.interp(ik["time"], trial.time, obl), -ik["pelvis_list"])[0, 1])
+
+
+def test_the_command_line_calibration_is_float64_without_configure():
+    """``calibrate_limbs`` (``gojax solve``'s calibration) in a process whose JAX default is float32
+    (no ``gj.configure``): every constant of the model is float64. Its float32 constants left the
+    fast solver unable to converge on any frame of subject01 (every frame went to the fallback)."""
+    import jax
+
+    from gojax.subject import calibrate_limbs
+
+    static, trial = _pair("opensim")
+    with jax.enable_x64(False):
+        cal, lacking = calibrate_limbs(static, "SSS", labels=trial.labels)
+    assert not lacking
+    floats = [
+        leaf for leaf in jax.tree_util.tree_leaves(cal.model) if getattr(leaf, "dtype", np.dtype(int)).kind == "f"
+    ]
+    assert floats and all(leaf.dtype == np.float64 for leaf in floats)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .._config import float64
 from .._errors import InputError, MarkerSetError, SubjectError
 from ..data import Trial
 from ..geometry import point, point_coordinates, segment_frame
@@ -216,6 +217,7 @@ def _joined(right: Calibration, left: Calibration, joints: dict) -> BilateralCal
     return BilateralCalibration(model=model, right=right, left=left, joints=joints, q_ref=q_ref)
 
 
+@float64
 def calibrate_bilateral(static: Trial, joints, markerset, functional, *, frames, **options) -> BilateralCalibration:
     """Both limbs of ``static`` (a loaded :class:`~gojax.Trial`, metres), each by
     :func:`gojax.calibrate_static`; ``joints`` and ``functional`` are one value for both limbs or
@@ -300,6 +302,7 @@ def _trial_lacks(calibration: Calibration, labels, side: str, error: Exception) 
     return f"the {side} limb's markers (the trial has {', '.join(short)}; at least 3 each)"
 
 
+@float64  # as every public computation, whatever the process default (gojax.configure)
 def calibrate_limbs(
     static: Trial, joints, markerset=None, functional=None, *, labels=None, frames="auto", **options
 ) -> tuple:
