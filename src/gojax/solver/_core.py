@@ -14,14 +14,14 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..model._joint_models import spherical_version
-from ..model._model import Model, _frame_constraints, _frame_markers
+from ..model._model import Model, _frame_markers
 from ._implicit import implicit_solution
 from ._initial import check_segments_have_markers, initial_pose
 from ._moments import marker_moments
 from ._newton import batched, kkt_residual
 from ._results import NONFINITE, SUCCESS, TOO_FEW_MARKERS, Solution
 from ._settings import RigidSQP, Solver
-from ._sqp import solve_sqp
+from ._sqp import constraint_violation, solve_sqp
 
 __all__ = ["solve_arrays", "take_where", "is_staged"]
 
@@ -149,8 +149,7 @@ def solve_arrays(
     )
     q = jnp.where(ok[:, None, None], x[:, : 12 * model.n_segments].reshape(q.shape), q)
     model = differentiable
-    phi = jax.vmap(lambda qq: _frame_constraints(model, qq))(q)
-    cres = jnp.max(jnp.abs(phi), axis=-1)
+    cres = constraint_violation(model, q)
     mres = jnp.linalg.norm(m_diff - jax.vmap(lambda qq: _frame_markers(model, qq))(q), axis=-1)
     code = jnp.where(frame_ok, code, TOO_FEW_MARKERS)
     q = jnp.where(frame_ok[:, None, None], q, jnp.nan)

@@ -22,7 +22,7 @@ from jaxtyping import Array, Float
 from ..geometry import _natural as natural
 from ..model._model import Model
 
-__all__ = ["joint_jacobian", "joint_groups", "group_jacobians"]
+__all__ = ["joint_jacobian", "joint_groups", "group_jacobians", "natural_jacobian", "to_motion", "joint_residuals"]
 
 
 def _primitive_groups(model: Model):
@@ -67,17 +67,6 @@ def _touched(primitive, n_segments: int) -> tuple[int, ...]:
     return segs
 
 
-def _gradient_to_motion(G, qs, cs):
-    """Chain rule from a gradient ``G [..., 12]`` with respect to one segment's natural
-    coordinates ``(u, rP, rD, w)`` to its motion ``xi = (omega, delta)`` about ``cs``:
-    ``d/d omega = u x G_u + (rP - c) x G_rP + (rD - c) x G_rD + w x G_w`` and
-    ``d/d delta = G_rP + G_rD``."""
-    u, rP, rD, w = natural.split(qs)
-    gu, gP, gD, gw = G[..., 0:3], G[..., 3:6], G[..., 6:9], G[..., 9:12]
-    omega = natural.cross(u, gu) + natural.cross(rP - cs, gP) + natural.cross(rD - cs, gD) + natural.cross(w, gw)
-    return jnp.concatenate([omega, gP + gD], axis=-1)
-
-
 class _JointGroup(eqx.Module):
     """One group of joint-constraint primitives (:func:`_primitive_groups`), ready for the
     solver loop: its residual function of the touched segments' coordinates and, for
@@ -103,50 +92,106 @@ class _JointGroup(eqx.Module):
         return jax.vmap(lambda a: eqx.combine(a, self.static)(qq))(self.stacked).reshape(-1)
 
 
-def joint_groups(model: Model) -> list[_JointGroup]:
+def _taylor(g: _JointGroup, degree: int) -> dict:
+    """``phi0``, ``J0`` and (degree 2) ``H0`` of a group at ``x = 0``, by forward-mode autodiff
+    in one nested pass (``jax.jacfwd`` of ``jax.jacfwd``, the lower derivatives carried as
+    auxiliary outputs): a third of the operations of ``jacrev`` plus ``hessian`` to compile."""
+    x0, q0 = jnp.zeros(12 * len(g.segments)), jnp.zeros((g.n_segments, 12))
+
+    def value(x):
+        phi = g.residuals(x, q0)
+        return phi, phi
+
+    def first(x):
+        J, phi = jax.jacfwd(value, has_aux=True)(x)
+        return J, (J, phi)
+
+    if degree == 1:
+        J0, phi0 = jax.jacfwd(value, has_aux=True)(x0)
+        return {"phi0": phi0, "J0": J0}
+    H0, (J0, phi0) = jax.jacfwd(first, has_aux=True)(x0)
+    return {"phi0": phi0, "J0": J0, "H0": H0}
+
+
+def joint_groups(model: Model, derivatives: bool = True) -> list[_JointGroup]:
+    """The model's joint-constraint primitives in groups (:func:`_primitive_groups`) and,
+    with ``derivatives``, the constant derivatives of the groups of degree 1 or 2."""
     groups, _ = _primitive_groups(model)
     out = []
     S = model.n_segments
     for stacked, static, segs, rows, degree in groups:
         g = _JointGroup(stacked, static, segs, tuple(int(r) for r in rows.reshape(-1)), S)
-        if degree in (1, 2):
-            x0, q0 = jnp.zeros(12 * len(segs)), jnp.zeros((S, 12))
-            g = dataclasses.replace(
-                g,
-                phi0=g.residuals(x0, q0),
-                J0=jax.jacrev(g.residuals)(x0, q0),
-                H0=jax.hessian(g.residuals)(x0, q0) if degree == 2 else None,
-            )
+        if derivatives and degree in (1, 2):
+            g = dataclasses.replace(g, **_taylor(g, degree))
         out.append(g)
     return out
 
 
-def group_jacobians(model: Model, q: Float[Array, "F S 12"], c: Float[Array, "F S 3"], groups=None):
-    """Per group of primitives (:func:`_joint_groups`, made from ``model`` unless given):
-    residuals ``[F, k]``, Jacobian ``[F, k, t, 6]`` with respect to the motions of the ``t``
-    segments the group touches, those segments, and the rows of the group's equations in
-    the model's order. Groups of degree 1 or 2 use their constant derivatives (``J0`` or
-    ``J0 + H0 x``); the others reverse-mode autodiff at ``q``."""
+def joint_residuals(groups: list[_JointGroup], q: Float[Array, "F S 12"]) -> Float[Array, "F Cj"]:
+    """Every joint equation of every frame (the model's order): a group with constant
+    derivatives (:func:`joint_groups` with ``derivatives``) by its exact Taylor form, any
+    other by one vmapped call of its primitives."""
     F = q.shape[0]
+    if not groups:
+        return jnp.zeros((F, 0), q.dtype)
+    phis, rows = [], []
+    for g in groups:
+        if g.J0 is not None:
+            phis.append(natural_jacobian(g, q)[0])
+        else:
+            x = q[:, np.asarray(g.segments)].reshape(F, -1)
+            phis.append(jax.vmap(g.residuals)(x, q))
+        rows.extend(g.rows)
+    return jnp.concatenate(phis, axis=1)[:, np.argsort(np.asarray(rows))]
+
+
+def natural_jacobian(g: _JointGroup, q: Float[Array, "F S 12"]):
+    """Residuals ``[F, k]`` of one group of primitives and their Jacobian ``[F, k, t, 12]``
+    with respect to the natural coordinates of the ``t`` segments it touches: from the
+    constant derivatives (``J0`` or ``J0 + H0 x``) for degree 1 or 2, else reverse-mode
+    autodiff at ``q``."""
+    F = q.shape[0]
+    x = q[:, np.asarray(g.segments)].reshape(F, -1)
+    if g.H0 is not None:
+        # Phi(x) = Phi(0) + J0 x + x^T H0 x / 2 exactly; with G = J0 + H0 x that is
+        # Phi(0) + (J0 x + G x) / 2 (rounding ~1e-16 |x|^2, far below the tolerances)
+        G = g.J0 + jnp.einsum("kab,fb->fka", g.H0, x)
+        phi = g.phi0 + 0.5 * (x @ g.J0.T + jnp.einsum("fka,fa->fk", G, x))
+    elif g.J0 is not None:  # linear: Phi(x) = Phi(0) + J0 x
+        G = jnp.broadcast_to(g.J0, (F,) + g.J0.shape)
+        phi = g.phi0 + x @ g.J0.T
+    else:
+        fixed = jax.lax.stop_gradient(q)
+        phi = jax.vmap(g.residuals)(x, fixed)
+        G = jax.vmap(jax.jacrev(g.residuals))(x, fixed)
+    return phi, G.reshape(F, G.shape[1], len(g.segments), 12)
+
+
+def to_motion(
+    G: Float[Array, "F k t 12"], q: Float[Array, "F t 12"], c: Float[Array, "F t 3"]
+) -> Float[Array, "F k t 6"]:
+    """Chain rule from a Jacobian ``G`` with respect to each segment's natural coordinates
+    ``(u, rP, rD, w)`` to one with respect to its motion ``xi = (omega, delta)`` about ``c``:
+    ``d/d omega = u x G_u + (rP - c) x G_rP + (rD - c) x G_rD + w x G_w`` and
+    ``d/d delta = G_rP + G_rD`` (elementwise over the frames, no matrix product)."""
+    u, rP, rD, w = natural.split(q)
+    arms = jnp.stack([u, rP - c, rD - c, w], axis=-2)[:, None]  # [F, 1, t, 4, 3]
+    Gs = G.reshape(G.shape[:-1] + (4, 3))
+    omega = jnp.sum(natural.cross(arms, Gs), axis=-2)
+    return jnp.concatenate([omega, Gs[..., 1, :] + Gs[..., 2, :]], axis=-1)
+
+
+def group_jacobians(model: Model, q: Float[Array, "F S 12"], c: Float[Array, "F S 3"], groups=None):
+    """Per group of primitives (:func:`joint_groups`, made from ``model`` unless given):
+    residuals ``[F, k]``, Jacobian ``[F, k, t, 6]`` with respect to the motions of the ``t``
+    segments the group touches (rotation about the centroids ``c``, translation), those
+    segments, and the rows of the group's equations in the model's order
+    (:func:`natural_jacobian`, then :func:`to_motion`)."""
     out = []
     for g in joint_groups(model) if groups is None else groups:
+        phi, G = natural_jacobian(g, q)
         idx = np.asarray(g.segments)
-        x = q[:, idx].reshape(F, -1)
-        if g.H0 is not None:
-            # Phi(x) = Phi(0) + J0 x + x^T H0 x / 2 exactly; with G = J0 + H0 x that is
-            # Phi(0) + (J0 x + G x) / 2 (rounding ~1e-16 |x|^2, far below the tolerances)
-            G = g.J0 + jnp.einsum("kab,fb->fka", g.H0, x)
-            phi = g.phi0 + 0.5 * (x @ g.J0.T + jnp.einsum("fka,fa->fk", G, x))
-        elif g.J0 is not None:  # linear: Phi(x) = Phi(0) + J0 x
-            G = jnp.broadcast_to(g.J0, (F,) + g.J0.shape)
-            phi = g.phi0 + x @ g.J0.T
-        else:
-            fixed = jax.lax.stop_gradient(q)
-            phi = jax.vmap(g.residuals)(x, fixed)
-            G = jax.vmap(jax.jacrev(g.residuals))(x, fixed)
-        G = G.reshape(F, G.shape[1], len(idx), 12)
-        J = _gradient_to_motion(G, q[:, None, idx], c[:, None, idx])  # [F, k, t, 6]
-        out.append((phi, J, g.segments, g.rows))
+        out.append((phi, to_motion(G, q[:, idx], c[:, idx]), g.segments, g.rows))
     return out
 
 
@@ -155,7 +200,7 @@ def joint_jacobian(model: Model, q: Float[Array, "F S 12"], c: Float[Array, "F S
     """Joint-constraint residuals ``[F, Cj]`` and their Jacobian ``[F, Cj, S, 6]`` with
     respect to the segment motions ``xi`` about the centroids ``c`` (model order):
     reverse-mode autodiff of each group of primitives with respect to the natural
-    coordinates of the segments it touches, then :func:`_gradient_to_motion`. Compiled
+    coordinates of the segments it touches, then :func:`to_motion`. Compiled
     (once per model structure and array shapes)."""
     F, S = q.shape[:2]
     groups = group_jacobians(model, q, c)

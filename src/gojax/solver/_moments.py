@@ -46,6 +46,16 @@ def marker_moments(model, markers: Float[Array, "F M 3"], weights: Float[Array, 
     finite value.
     """
     seg = np.asarray(model.marker_segment, dtype=int)
+    S = model.n_segments
+    slots = seg.size // S if S else 0
+    if slots and np.array_equal(seg, np.repeat(np.arange(S), slots)):
+        # the same number of markers per segment, in segment order (gojax.Padding's marker
+        # slots): every segment at once
+        return _moments(
+            model.marker_coords.reshape(S, slots, 3),
+            markers.reshape(markers.shape[0], S, slots, 3),
+            weights.reshape(weights.shape[0], S, slots),
+        )
     out = []
     for s in range(model.n_segments):
         idx = np.flatnonzero(seg == s)
@@ -62,4 +72,18 @@ def marker_moments(model, markers: Float[Array, "F M 3"], weights: Float[Array, 
         P = jnp.sum(wdn[..., :, None] * m[..., None, :], axis=1)
         out.append((W, jnp.sum(w > 0, axis=-1).astype(markers.dtype), n_bar, M, P, m_bar))
     W, count, n_bar, M, P, m_bar = (jnp.stack(x, axis=1) for x in zip(*out))
+    return MarkerMoments(weight=W, count=count, mean_coords=n_bar, coords_moment=M, cross_moment=P, measured_mean=m_bar)
+
+
+def _moments(n: Float[Array, "S k 3"], m: Float[Array, "F S k 3"], w: Float[Array, "F S k"]) -> MarkerMoments:
+    """:func:`marker_moments` of segments with ``k`` marker slots each."""
+    W = jnp.sum(w, axis=-1)
+    safe = jnp.where(W > 0, W, 1.0)[..., None]
+    n_bar = jnp.sum(w[..., None] * n, axis=-2) / safe
+    m_bar = jnp.sum(w[..., None] * m, axis=-2) / safe
+    dn = n - n_bar[..., None, :]  # [F, S, k, 3]
+    wdn = w[..., None] * dn
+    M = jnp.sum(wdn[..., :, None] * dn[..., None, :], axis=-3)
+    P = jnp.sum(wdn[..., :, None] * m[..., None, :], axis=-3)
+    count = jnp.sum(w > 0, axis=-1).astype(m.dtype)
     return MarkerMoments(weight=W, count=count, mean_coords=n_bar, coords_moment=M, cross_moment=P, measured_mean=m_bar)

@@ -59,15 +59,15 @@ from jaxtyping import Array, Float
 
 from ..geometry import _frames as frames
 from ..geometry import _natural as natural
-from ..model._model import Model, _frame_constraints, _frame_markers
-from ._joint_jacobians import group_jacobians, joint_groups
+from ..model._model import Model, _frame_markers
+from ._joint_jacobians import group_jacobians, joint_groups, joint_residuals, natural_jacobian
 from ._moments import MarkerMoments, marker_moments
 
-__all__ = ["solve_sqp", "project_to_rigid", "full_multipliers", "marker_gradient_hessian"]
+__all__ = ["solve_sqp", "project_to_rigid", "full_multipliers", "marker_gradient_hessian", "constraint_violation"]
 
 #: Largest number of joint equations for which the Schur system is factored by the
 #: unrolled (frame-vectorised) Cholesky; above it LAPACK's batched solve is used.
-UNROLLED_CHOLESKY_MAX = 24
+UNROLLED_CHOLESKY_MAX = 32
 
 
 # --------------------------------------------------------------------------- small vector algebra
@@ -100,7 +100,8 @@ def _move(q, xi, c):
     then translation by ``delta`` (exact on the manifold)."""
     u, rP, rD, w = natural.split(q)
     om, d = xi[..., :3], xi[..., 3:]
-    return natural.assemble(_rotate(om, u), c + d + _rotate(om, rP - c), c + d + _rotate(om, rD - c), _rotate(om, w))
+    ru, rp, rd, rw = jnp.unstack(_rotate(om[..., None, :], jnp.stack([u, rP - c, rD - c, w], axis=-2)), axis=-2)
+    return natural.assemble(ru, c + d + rp, c + d + rd, rw)
 
 
 def _inverse_sym3(A):
@@ -115,41 +116,75 @@ def _inverse_sym3(A):
     return adj / det[..., None, None]
 
 
-def _spd_solve(A: Float[Array, "*b n n"], b: Float[Array, "*b n"]) -> Float[Array, "*b n"]:
+def elimination_order(pattern: np.ndarray) -> np.ndarray:
+    """A fill-reducing order of the unknowns of a symmetric system with the structure
+    ``pattern`` (``[n, n]`` bool, True where an entry may be nonzero): minimum degree,
+    ties by index. For joint equations coupled through the segments they share (a chain or
+    a tree of joints) it eliminates from the leaves inwards and the factor has no fill."""
+    n = pattern.shape[0]
+    adj = [set(np.flatnonzero(pattern[i])) - {i} for i in range(n)]
+    left, order = set(range(n)), []
+    while left:
+        i = min(left, key=lambda k: (len(adj[k] & left), k))
+        nb = adj[i] & left
+        for k in nb:
+            adj[k] |= nb - {k}
+        order.append(i)
+        left.remove(i)
+    return np.asarray(order, dtype=int)
+
+
+def _spd_solve(
+    A: Float[Array, "*b n n"], b: Float[Array, "*b n"], pattern: np.ndarray | None = None
+) -> Float[Array, "*b n"]:
     """Solve SPD systems batched over leading axes. Small systems use a Cholesky unrolled
     over the matrix entries, so that every operation runs across all frames at once (LAPACK's
     batched solve loops over frames one small matrix at a time, about 3x slower here).
-    A matrix that is not positive definite gives NaN (reported as a non-finite frame)."""
+    With ``pattern`` (``[n, n]`` bool, the entries that may be nonzero), the unknowns are
+    eliminated in :func:`elimination_order` and the entries of the factor that stay zero
+    are skipped (fewer operations to compile and to run). A matrix that is not positive
+    definite gives NaN (reported as a non-finite frame)."""
     n = A.shape[-1]
     if n == 0:
         return b
     if n > UNROLLED_CHOLESKY_MAX:
         return jnp.linalg.solve(A, b[..., None])[..., 0]
-    L = [[None] * n for _ in range(n)]
+    if pattern is None:
+        pattern = np.ones((n, n), bool)
+    pattern = np.asarray(pattern, bool) | np.eye(n, dtype=bool)
+    p = elimination_order(pattern)
+    nz = pattern[np.ix_(p, p)]
+    L = [[None] * n for _ in range(n)]  # L[i][j] of the permuted system; None: zero
     for j in range(n):
-        s = A[..., j, j]
+        s = A[..., p[j], p[j]]
         for k in range(j):
-            s = s - L[j][k] ** 2
+            if L[j][k] is not None:
+                s = s - L[j][k] ** 2
         d = jnp.sqrt(jnp.where(s > 0, s, jnp.nan))
         L[j][j] = d
         for i in range(j + 1, n):
-            s = A[..., i, j]
-            for k in range(j):
+            terms = [k for k in range(j) if L[i][k] is not None and L[j][k] is not None]
+            if not nz[i, j] and not terms:
+                continue
+            s = A[..., p[i], p[j]]
+            for k in terms:
                 s = s - L[i][k] * L[j][k]
             L[i][j] = s / d
     y = []
     for i in range(n):
-        s = b[..., i]
+        s = b[..., p[i]]
         for k in range(i):
-            s = s - L[i][k] * y[k]
+            if L[i][k] is not None:
+                s = s - L[i][k] * y[k]
         y.append(s / L[i][i])
     x = [None] * n
     for i in reversed(range(n)):
         s = y[i]
         for k in range(i + 1, n):
-            s = s - L[k][i] * x[k]
+            if L[k][i] is not None:
+                s = s - L[k][i] * x[k]
         x[i] = s / L[i][i]
-    return jnp.stack(x, axis=-1)
+    return jnp.stack([x[i] for i in np.argsort(p)], axis=-1)
 
 
 # --------------------------------------------------------------------------- joint constraints in motion coordinates
@@ -188,50 +223,62 @@ def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05, groups=No
     some frames (seen on OpenSim subject01 with PPS)."""
     F, S = q.shape[:2]
     g, inertia, W, c = marker_gradient_hessian(q, mom)
-    inertia_inv = _inverse_sym3(inertia)
-    Winv = 1.0 / W
+    inertia_inv = _inverse_sym3(inertia)  # [F, S, 3, 3]
+    Winv = 1.0 / W  # [F, S]
 
-    def h_inv(x, s):  # H_s^-1 x for x [..., 6] of segment s (x batched over frames first)
-        Ii, wi = inertia_inv[:, s], Winv[:, s]
-        extra = x.ndim - 2
-        Ii = Ii.reshape((F,) + (1,) * extra + (3, 3))
-        wi = wi.reshape((F,) + (1,) * (extra + 1))
+    def h_inv(x, idx):  # H^-1 x for x [F, ..., t, 6] of the segments idx [t], elementwise
+        extra = x.ndim - 3
+        Ii = inertia_inv[:, idx].reshape((F,) + (1,) * extra + (len(idx), 3, 3))
+        wi = Winv[:, idx].reshape((F,) + (1,) * extra + (len(idx), 1))
         return jnp.concatenate([jnp.sum(Ii * x[..., None, :3], -1), x[..., 3:] * wi], -1)
 
-    Hg = jnp.stack([h_inv(g[:, s], s) for s in range(S)], axis=1)  # [F, S, 6]
+    every = np.arange(S)
+    Hg = h_inv(g, every)  # [F, S, 6]
     groups = group_jacobians(model, q, c, groups)
     if not groups:
         xi = -Hg
         return _move(q, xi, c), xi, jnp.zeros((F, 0), q.dtype), jnp.zeros((F, 0), q.dtype)
-    HJ = [jnp.stack([h_inv(J[:, :, j], s) for j, s in enumerate(segs)], axis=2) for _, J, segs, _ in groups]
+    index = [np.asarray(segs) for _, _, segs, _ in groups]
+    HJ = [h_inv(J, idx) for (_, J, _, _), idx in zip(groups, index)]  # [F, k, t, 6]
     rhs = jnp.concatenate(
-        [phi - sum(jnp.sum(J[:, :, j] * Hg[:, None, s], -1) for j, s in enumerate(segs)) for phi, J, segs, _ in groups],
-        axis=1,
+        [phi - jnp.sum(J * Hg[:, None, idx], axis=(-1, -2)) for (phi, J, _, _), idx in zip(groups, index)], axis=1
     )
     block_rows = []
-    for _a, (pa, Ja, sa, _) in enumerate(groups):
+    coupled = []  # which pairs of groups share a segment: the structure of the Schur matrix
+    for pa, Ja, sa, _ in groups:
         row = []
         for b, (pb, _Jb, sb, _) in enumerate(groups):
             shared = [s for s in sa if s in sb]
+            coupled.append(np.full((pa.shape[1], pb.shape[1]), bool(shared)))
             if shared:
-                row.append(
-                    sum(jnp.einsum("fai,fbi->fab", Ja[:, :, sa.index(s)], HJ[b][:, :, sb.index(s)]) for s in shared)
-                )
+                A = Ja[:, :, [sa.index(s) for s in shared]]  # [F, ka, n, 6]
+                B = HJ[b][:, :, [sb.index(s) for s in shared]]  # [F, kb, n, 6]
+                row.append(jnp.sum(A[:, :, None] * B[:, None], axis=(-1, -2)))
             else:
                 row.append(jnp.zeros((F, pa.shape[1], pb.shape[1]), q.dtype))
         block_rows.append(jnp.concatenate(row, axis=2))
-    lam = _spd_solve(jnp.concatenate(block_rows, axis=1), rhs)  # group order
+    G = len(groups)
+    pattern = np.block([[coupled[a * G + b] for b in range(G)] for a in range(G)])
+    lam = _spd_solve(jnp.concatenate(block_rows, axis=1), rhs, pattern)  # group order
     offsets = np.cumsum([0] + [p.shape[1] for p, _, _, _ in groups])
-    corr = [jnp.zeros((F, 6), q.dtype) for _ in range(S)]
-    for k, (_, _J, segs, _) in enumerate(groups):
+    corr = jnp.zeros((F, S, 6), q.dtype)
+    for k, idx in enumerate(index):
         lk = lam[:, offsets[k] : offsets[k + 1]]
-        for j, s in enumerate(segs):
-            corr[s] = corr[s] + jnp.sum(HJ[k][:, :, j] * lk[..., None], axis=1)
-    xi = -(Hg + jnp.stack(corr, axis=1))
+        corr = corr.at[:, idx].add(jnp.sum(HJ[k] * lk[:, :, None, None], axis=1))
+    xi = -(Hg + corr)
     xi = xi * jnp.minimum(1.0, max_step / jnp.maximum(jnp.max(jnp.abs(xi), axis=(-1, -2), keepdims=True), 1e-300))
     inverse = np.argsort(np.concatenate([rows for _, _, _, rows in groups]))
     phi = jnp.concatenate([p for p, _, _, _ in groups], axis=1)
     return _move(q, xi, c), xi, phi, lam[:, inverse]
+
+
+def constraint_violation(model: Model, q: Float[Array, "F S 12"], groups=None) -> Float[Array, " F"]:
+    """``max |Phi|`` of every frame over the rigid-body and the joint constraints (units
+    mixed as in :func:`gojax.constraints`; ``groups``: :func:`~gojax.solver.joint_groups`
+    of ``model``, made unless given)."""
+    rigid = natural.rigid_body_constraints(q, model.length, model.alpha, model.beta, model.gamma)
+    joint = joint_residuals(joint_groups(model, derivatives=False) if groups is None else groups, q)
+    return jnp.maximum(jnp.max(jnp.abs(rigid), axis=(-1, -2)), jnp.max(jnp.abs(joint), axis=-1, initial=0.0))
 
 
 def project_to_rigid(model: Model, q: Float[Array, "F S 12"]) -> Float[Array, "F S 12"]:
@@ -250,28 +297,29 @@ def project_to_rigid(model: Model, q: Float[Array, "F S 12"]) -> Float[Array, "F
     return natural.assemble(rot(B[:, :, 0]), rP, rP - rot(B[:, :, 1]), rot(B[:, :, 2]))
 
 
-def full_multipliers(model: Model, q, lam_joint, markers, weights) -> Float[Array, "F C"]:
+def full_multipliers(model: Model, q, lam_joint, markers, weights, groups=None) -> Float[Array, "F C"]:
     """Multipliers of every constraint (rigid-body ones first, as in
     ``model.constraint_names``), from the joint ones: the rigid multipliers of each
     segment solve ``K_r K_r^T lam_r = -K_r grad_Q (f + lam_J . Phi_J)`` (least squares
-    on the stationarity of the Lagrangian, exact at a KKT point)."""
-    S = model.n_segments
+    on the stationarity of the Lagrangian, exact at a KKT point). The joint term of the
+    gradient comes from the groups' Jacobians (:func:`~gojax.solver.natural_jacobian`;
+    ``groups``: :func:`~gojax.solver.joint_groups` of ``model``, made unless given)."""
+    F, S = q.shape[:2]
 
-    def frame(qf, lj, mf, wf):
-        def lag(qq):
-            r = mf - _frame_markers(model, qq)
-            joint = jnp.concatenate([j(qq) for j in model.joints]) if model.joints else jnp.zeros((0,), qq.dtype)
-            return 0.5 * jnp.sum(wf[:, None] * r**2) + jnp.dot(lj, joint)
+    def marker_gradient(qf, mf, wf):
+        return jax.grad(lambda qq: 0.5 * jnp.sum(wf[:, None] * (mf - _frame_markers(model, qq)) ** 2))(qf)
 
-        gamma = jax.grad(lag)(qf)  # [S, 12]
-        rigid = jax.jacrev(natural.rigid_body_constraints)  # one segment: [6, 12]
-        Kr = jax.vmap(rigid)(qf, model.length, model.alpha, model.beta, model.gamma)  # [S, 6, 12]
-        return Kr, gamma
-
-    Kr, gamma = jax.vmap(frame)(q, lam_joint, markers, weights)
+    gamma = jax.vmap(marker_gradient)(q, markers, weights)  # [F, S, 12]
+    for g in joint_groups(model) if groups is None else groups:
+        _, G = natural_jacobian(g, q)  # [F, k, t, 12]
+        gamma = gamma.at[:, np.asarray(g.segments)].add(jnp.einsum("fk,fkti->fti", lam_joint[:, np.asarray(g.rows)], G))
+    rigid = jax.jacrev(natural.rigid_body_constraints)  # one segment: [6, 12]
+    Kr = jax.vmap(jax.vmap(rigid), in_axes=(0, None, None, None, None))(
+        q, model.length, model.alpha, model.beta, model.gamma
+    )  # [F, S, 6, 12]
     A = jnp.einsum("fsaj,fsbj->fsab", Kr, Kr)
     lam_r = _spd_solve(A, -jnp.einsum("fsaj,fsj->fsa", Kr, gamma))
-    return jnp.concatenate([lam_r.reshape(q.shape[0], 6 * S), lam_joint], axis=-1)
+    return jnp.concatenate([lam_r.reshape(F, 6 * S), lam_joint], axis=-1)
 
 
 class _LockStepSQP(optx.AbstractRootFinder):
@@ -392,11 +440,10 @@ def solve_sqp(
     )
     q = sol.value
     lam, done, nonfinite, steps = sol.state
-    phi_all = jax.vmap(lambda qq: _frame_constraints(model, qq))(q)
-    ok = done & ~nonfinite & (jnp.max(jnp.abs(phi_all), axis=-1) <= constraint_tol)
+    ok = done & ~nonfinite & (constraint_violation(model, q, groups) <= constraint_tol)
     code = jnp.where(ok, SUCCESS, jnp.where(nonfinite, NONFINITE, NOT_CONVERGED))
     if multipliers:
-        lam_full = full_multipliers(model, q, lam, markers, weights)
+        lam_full = full_multipliers(model, q, lam, markers, weights, groups)
     else:
         lam_full = jnp.zeros((q.shape[0], model.n_constraints), q.dtype)
     return q, lam_full, code.astype(jnp.int32), steps
