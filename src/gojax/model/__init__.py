@@ -3,6 +3,7 @@ by name (SSS ... PPS), and :class:`Model`, the segments, markers and joints as o
 """
 
 from ._bilateral import BILATERAL_SEGMENTS, LEFT_LIMB, RIGHT_LIMB, bilateral_model, is_bilateral, limb_indices
+from ._groups import PrimitiveGroup, joint_constraint_values, primitive_groups
 from ._joint_models import JOINT_MODELS, build_joints, parse_joint_model, spherical_version
 from ._mechanisms import mechanism_constants, mechanism_joint, with_mechanism_constants
 from ._model import (
@@ -24,6 +25,9 @@ from ._presets import DEFAULT_PRESETS, PRESETS, REFERENCE_SHANK_LENGTH, Contact,
 from ._primitives import AxisAngle, Joint, JointConstraint, Ligament, SphereOnPlane, SphereOnSphere, Spherical
 
 __all__ = [
+    "PrimitiveGroup",
+    "primitive_groups",
+    "joint_constraint_values",
     "bilateral_model",
     "is_bilateral",
     "limb_indices",

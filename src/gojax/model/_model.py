@@ -21,6 +21,7 @@ from .._config import float64
 from .._errors import InputError, UnknownNameError
 from ..geometry import _natural as natural
 from ..geometry._namespace import host_float, namespace
+from ._groups import joint_constraint_values, primitive_groups
 from ._primitives import AxisAngle, Joint, Spherical
 
 __all__ = [
@@ -195,7 +196,7 @@ def _per_frame(fn, q, *extra):
 
 def _frame_constraints(model: Model, q: Float[Array, "S 12"]) -> Float[Array, " C"]:
     rigid = natural.rigid_body_constraints(q, model.length, model.alpha, model.beta, model.gamma)
-    return jnp.concatenate([rigid.reshape(-1)] + [j(q) for j in model.joints])
+    return jnp.concatenate([rigid.reshape(-1), joint_constraint_values(primitive_groups(model), q)])
 
 
 @float64

@@ -20,68 +20,32 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..geometry import _natural as natural
+from ..model._groups import PrimitiveGroup, primitive_groups
 from ..model._model import Model
 
 __all__ = ["joint_jacobian", "joint_groups", "group_jacobians", "natural_jacobian", "to_motion", "joint_residuals"]
 
 
-def _primitive_groups(model: Model):
-    """Joint-constraint primitives grouped by class and static fields (segment indices),
-    each group's array constants stacked along a new leading axis, so that one vmapped
-    call evaluates the group (fewer operations to trace and compile than one call per
-    primitive). Returns ``[(stacked, static, touched segments, rows, degree)]`` where
-    ``rows`` are the positions of the group's equations in the model's joint-equation order
-    and ``degree`` is the primitives' polynomial degree (:class:`~gojax.JointConstraint`)."""
-    groups: dict = {}
-    row = 0
-    for j in model.joints:
-        for prim in j.constraints:
-            arrays, static = eqx.partition(prim, eqx.is_array)
-            key = (
-                type(prim),
-                jax.tree_util.tree_structure(arrays),
-                jax.tree_util.tree_structure(static),
-                _static_key(static),
-            )
-            g = groups.setdefault(key, {"arrays": [], "static": static, "rows": [], "prim": prim})
-            g["arrays"].append(arrays)
-            g["rows"].append(np.arange(row, row + prim.n_equations))
-            row += prim.n_equations
-    out = []
-    for g in groups.values():
-        stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *g["arrays"])
-        degree = getattr(type(g["prim"]), "degree", None)
-        out.append((stacked, g["static"], _touched(g["prim"], model.n_segments), np.stack(g["rows"]), degree))
-    return out, row
-
-
-def _static_key(static) -> str:
-    return repr(jax.tree_util.tree_leaves(static)) + repr(jax.tree_util.tree_structure(static))
-
-
-def _touched(primitive, n_segments: int) -> tuple[int, ...]:
-    try:
-        segs = tuple(sorted(set(int(s) for s in primitive.segments)))
-    except NotImplementedError:
-        segs = tuple(range(n_segments))
-    return segs
-
-
 class _JointGroup(eqx.Module):
-    """One group of joint-constraint primitives (:func:`_primitive_groups`), ready for the
-    solver loop: its residual function of the touched segments' coordinates and, for
+    """One group of joint-constraint primitives (:func:`gojax.model.primitive_groups`), ready
+    for the solver loop: its residual function of the touched segments' coordinates and, for
     primitives of degree 1 or 2, the constants ``phi0 = Phi(0)``, ``J0 = dPhi/dx (0)`` ``[k, 12 t]`` and
     ``H0 = d2Phi/dx2`` ``[k, 12 t, 12 t]`` (degree 2 only; autodiff, once), so that the
     Jacobian at ``x`` is ``J0 + H0 x`` exactly (``x``: the touched segments' natural coordinates, flattened)."""
 
-    stacked: object  # the primitives' array fields, stacked
-    static: object = eqx.field(static=True)  # their static fields (segment indices)
-    segments: tuple[int, ...] = eqx.field(static=True)
-    rows: tuple[int, ...] = eqx.field(static=True)  # the group's equations in the model's order
+    primitives: PrimitiveGroup
     n_segments: int = eqx.field(static=True)
     phi0: Array | None = None
     J0: Array | None = None
     H0: Array | None = None
+
+    @property
+    def segments(self) -> tuple[int, ...]:
+        return self.primitives.segments
+
+    @property
+    def rows(self) -> tuple[int, ...]:
+        return self.primitives.rows
 
     def residuals(self, x: Float[Array, " n"], q: Float[Array, "S 12"]) -> Float[Array, " k"]:
         """The group's residuals with the touched segments' coordinates ``x`` [12 t] and
@@ -89,7 +53,7 @@ class _JointGroup(eqx.Module):
         t = len(self.segments)
         qt = x.reshape(t, 12)
         qq = jnp.stack([qt[self.segments.index(s)] if s in self.segments else q[s] for s in range(self.n_segments)])
-        return jax.vmap(lambda a: eqx.combine(a, self.static)(qq))(self.stacked).reshape(-1)
+        return self.primitives(qq)
 
 
 def _taylor(g: _JointGroup, degree: int) -> dict:
@@ -114,15 +78,13 @@ def _taylor(g: _JointGroup, degree: int) -> dict:
 
 
 def joint_groups(model: Model, derivatives: bool = True) -> list[_JointGroup]:
-    """The model's joint-constraint primitives in groups (:func:`_primitive_groups`) and,
+    """The model's joint-constraint primitives in groups (:func:`gojax.model.primitive_groups`) and,
     with ``derivatives``, the constant derivatives of the groups of degree 1 or 2."""
-    groups, _ = _primitive_groups(model)
     out = []
-    S = model.n_segments
-    for stacked, static, segs, rows, degree in groups:
-        g = _JointGroup(stacked, static, segs, tuple(int(r) for r in rows.reshape(-1)), S)
-        if derivatives and degree in (1, 2):
-            g = dataclasses.replace(g, **_taylor(g, degree))
+    for prims in primitive_groups(model):
+        g = _JointGroup(prims, model.n_segments)
+        if derivatives and prims.degree in (1, 2):
+            g = dataclasses.replace(g, **_taylor(g, prims.degree))
         out.append(g)
     return out
 
