@@ -6,6 +6,7 @@ from ._jcs import (
     DISPLACEMENT_NAMES,
     JointKinematics,
     joint_angles_displacements,
+    joint_axes,
     joint_kinematics,
     joint_matrix,
 )
@@ -39,6 +40,7 @@ __all__ = [
     "joint_kinematics",
     "joint_angles_displacements",
     "joint_matrix",
+    "joint_axes",
     "ANGLE_NAMES",
     "DISPLACEMENT_NAMES",
     "MechanismPath",

@@ -23,7 +23,7 @@ limb (whose ``w`` axes point to the right, i.e. medially) AA and IER are negated
 that mirrored motions give equal angles.
 
 Displacements (millimetres): ``d = T[0:3, 3]`` decomposed on the non-orthogonal
-JCS axes ``e1 = Z_p``, ``e2 = unit(Y_d x e1)``, ``e3 = Y_d`` (ankle:
+JCS axes of :func:`joint_axes` (``e1 = Z_p``, ``e2 = unit(Y_d x e1)``, ``e3 = Y_d``; ankle:
 ``e2 = unit(e1 x X_d)``, ``e3 = X_d``), reported as LM (lateral +), AP (anterior +)
 and PD (proximal +). They are exactly 0 for S, U and H joints; hip displacements
 are relative to their mean over the frames given.
@@ -39,6 +39,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._config import float64
+from .._errors import InputError
 from ..geometry import _frames as frames
 from ..geometry import _natural as natural
 from ..geometry._namespace import namespace
@@ -50,6 +51,7 @@ __all__ = [
     "joint_kinematics",
     "joint_angles_displacements",
     "joint_matrix",
+    "joint_axes",
     "ANGLE_NAMES",
     "DISPLACEMENT_NAMES",
 ]
@@ -140,22 +142,72 @@ def _unit(x):
     return x / namespace(x).linalg.norm(x, axis=-1, keepdims=True)
 
 
-def _joint(q, proximal: int, distal: int, is_ankle: bool, foot_frame: bool):
-    xp = namespace(q)
-    kind = "uw" if foot_frame else "uv"
-    R, d = joint_matrix(q[..., proximal, :], q[..., distal, :], kind)
-    e1 = xp.broadcast_to(xp.asarray([0.0, 0.0, 1.0]), d.shape)
+def _axes(Rp, Rd, is_ankle: bool):
+    """The JCS axes ``(e1, e2, e3)`` of :func:`joint_axes` from the rotations of the proximal
+    (Bwu) and distal frames (columns: X, Y, Z), in whichever frame both are expressed. The one
+    place where the axes are defined."""
+    xp = namespace(Rp, Rd)
+    e1 = Rp[..., :, 2]
     if is_ankle:
-        xd = R[..., :, 0]
-        e2, e3 = _unit(xp.cross(e1, xd)), xd
+        e3 = Rd[..., :, 0]
+        return e1, _unit(xp.cross(e1, e3)), e3
+    e3 = Rd[..., :, 1]
+    return e1, _unit(xp.cross(e3, e1)), e3
+
+
+def _distal_kind(model: Model, j) -> str:
+    return "uw" if model.kind_of(j.distal) == "foot" else "uv"
+
+
+@float64
+def joint_axes(
+    model: Model, joint, q: Float[Array, "*batch S 12"]
+) -> tuple[Float[Array, "*batch 3"], Float[Array, "*batch 3"], Float[Array, "*batch 3"]]:
+    """The joint coordinate system's axes ``(e1, e2, e3)`` of one joint of ``model`` (a
+    :class:`~gojax.Joint` or its name) at ``q``: unit vectors ``[..., 3]`` each, in laboratory
+    coordinates; float64 numpy for a numpy ``q`` (a JAX ``q`` keeps its type and dtype).
+
+    * ``e1`` is the proximal segment's Z axis (its Bwu frame's ``w``: the pelvis's at the hip,
+      the thigh's at the knee, the shank's at the ankle): the flexion-extension axis;
+    * ``e3`` is the distal segment's axis of internal-external rotation: Y of its Buv frame (the
+      thigh's long axis at the hip, the shank's at the knee) or, at the ankle, X of the foot's Buw
+      frame (its ``u``, superior in the neutral foot);
+    * ``e2`` is the floating axis (ab-adduction; inversion-eversion at the ankle), perpendicular
+      to both: ``unit(e3 x e1)`` at hip and knee (anterior in the neutral posture),
+      ``unit(e1 x e3)`` at the ankle (posterior).
+
+    ``e1`` and ``e3`` are not perpendicular in general. The construction is the same for either
+    side: for a left limb, whose ``w`` axes point to the right (medially), ``e1`` points medially;
+    :func:`joint_angles_displacements` mirrors the signs of the angles and displacements, not the
+    axes. Its displacements are the decomposition of the joint's translation on these axes.
+
+    Raises:
+        InputError: ``q`` is not ``[..., S, 12]`` with the model's ``S`` segments.
+    """
+    j = model.joint(joint) if isinstance(joint, str) else joint
+    q = q if isinstance(q, jax.Array) else np.asarray(q, dtype=float)
+    if tuple(q.shape[-2:]) != (model.n_segments, 12):
+        raise InputError(
+            f"q has shape {tuple(q.shape)}; expected [..., {model.n_segments}, 12] (the natural "
+            "coordinates of each of the model's segments)"
+        )
+    Rp, _ = frames.segment_frame(q[..., j.proximal, :], "wu")
+    Rd, _ = frames.segment_frame(q[..., j.distal, :], _distal_kind(model, j))
+    return _axes(Rp, Rd, j.role == "ankle")
+
+
+def _joint(q, proximal: int, distal: int, is_ankle: bool, kind: str):
+    xp = namespace(q)
+    R, d = joint_matrix(q[..., proximal, :], q[..., distal, :], kind)
+    # the axes of joint_axes, in the proximal frame (where that frame's rotation is the identity)
+    e1, e2, e3 = _axes(xp.broadcast_to(xp.eye(3), R.shape), R, is_ankle)
+    if is_ankle:
         ang = _zyx(R)
         disp = _decompose(d, e1, e2, e3) * xp.asarray([1.0, -1.0, 1.0])  # e2 points posterior
         # neutral foot: its X axis (u) is superior, so the raw FE is 90 degrees; the raw
         # rotation about the floating (posterior) axis is eversion-positive
         ang = (ang - xp.asarray([xp.pi / 2, 0.0, 0.0])) * xp.asarray([1.0, -1.0, 1.0])
     else:
-        yd = R[..., :, 1]
-        e2, e3 = _unit(xp.cross(yd, e1)), yd
         ang = _zxy(R)
         disp = _decompose(d, e1, e2, e3)
     return xp.rad2deg(ang), 1e3 * disp
@@ -167,7 +219,7 @@ def joint_angles_displacements(model: Model, joint, q: Float[Array, "*batch S 12
     :class:`~gojax.Joint` or its name) at ``q``, with the clinical signs of the
     module docstring; hip displacements are *not* made relative to their mean here."""
     j = model.joint(joint) if isinstance(joint, str) else joint
-    a, d = _joint(q, j.proximal, j.distal, j.role == "ankle", model.kind_of(j.distal) == "foot")
+    a, d = _joint(q, j.proximal, j.distal, j.role == "ankle", _distal_kind(model, j))
     sign_a = np.array([-1.0 if j.role == "knee" else 1.0, 1.0, 1.0])
     sign_d = np.array([1.0, 1.0, 1.0])
     if model.side_of(j.distal) == "left":

@@ -77,42 +77,12 @@ def reference_pose(model: Model, joint: str) -> jnp.ndarray:
     return jnp.stack(qs)
 
 
-def _frame(q, kind):
-    """:func:`gojax.geometry.segment_frame` (rotation ``[..., 3, 3]``, origin) without LAPACK."""
-    u, rP, rD, w = natural.split(q)
-    B = frames.b_matrix(*natural.geometry(q), kind=kind)
-    R = jnp.stack([u, rP - rD, w], axis=-1) @ natural.inverse3(B)
-    return R, (rD if kind == "wu" else rP)
-
-
 def _angles_displacements(model, j, q):
-    """:func:`gojax.kinematics.joint_angles_displacements` (degrees, mm) of joint ``j`` at ``q``,
-    computed without LAPACK custom calls (the same JCS, the same signs; tested equal)."""
-    is_ankle, foot = j.role == "ankle", model.kind_of(j.distal) == "foot"
-    Rp, op = _frame(q[..., j.proximal, :], "wu")
-    Rd, od = _frame(q[..., j.distal, :], "uw" if foot else "uv")
-    RpT = jnp.swapaxes(Rp, -1, -2)
-    R, d = RpT @ Rd, jnp.einsum("...ij,...j->...i", RpT, od - op)
-    e1 = jnp.broadcast_to(jnp.array([0.0, 0.0, 1.0]), d.shape)
-    unit = lambda x: x / jnp.linalg.norm(x, axis=-1, keepdims=True)  # noqa: E731
-    if is_ankle:
-        e3 = R[..., :, 0]
-        e2 = unit(jnp.cross(e1, e3))
-        ang = (_jcs._zyx(R) - jnp.array([jnp.pi / 2, 0.0, 0.0])) * jnp.array([1.0, -1.0, 1.0])
-        flip = jnp.array([1.0, -1.0, 1.0])
-    else:
-        e3 = R[..., :, 1]
-        e2 = unit(jnp.cross(e3, e1))
-        ang = _jcs._zxy(R)
-        flip = jnp.ones(3)
-    E = jnp.stack([e1, e2, e3], -1)
-    disp = jnp.einsum("...ij,...j->...i", natural.inverse3(E), d) * flip
-    sign_a = jnp.array([-1.0 if j.role == "knee" else 1.0, 1.0, 1.0])
-    sign_d = jnp.ones(3)
-    if model.side_of(j.distal) == "left":
-        sign_a = sign_a * jnp.array([1.0, -1.0, -1.0])
-        sign_d = jnp.array([-1.0, 1.0, 1.0])
-    return jnp.rad2deg(ang) * sign_a, 1e3 * disp * sign_d
+    """:func:`gojax.kinematics.joint_angles_displacements` (degrees, mm) of joint ``j`` at ``q``: its
+    frames, axes (:func:`gojax.kinematics.joint_axes`) and decomposition invert their 3x3 matrices
+    by :func:`gojax.geometry._natural.inverse3`, so the path's programs have no LAPACK custom call
+    (see :func:`mechanism_path`)."""
+    return _jcs.joint_angles_displacements(model, j, q)
 
 
 def _equations(model, j, q_base, target_deg):

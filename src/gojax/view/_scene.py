@@ -45,7 +45,7 @@ import numpy as np
 from .._errors import InputError
 from ..geometry import _frames as frames
 from ..geometry import _natural as natural
-from ..kinematics import joint_kinematics
+from ..kinematics import joint_axes, joint_kinematics
 from ..model import Ligament, SphereOnPlane, SphereOnSphere
 from ..solver import RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution
 
@@ -162,22 +162,12 @@ def _stack(xs, F, tail):
 
 
 def _joint_axes(model, q):
-    """Joint centres ``[F, J, 3]`` and JCS axes ``[F, J, 3, 3]`` (rows e1, e2, e3), as
-    :mod:`gojax.kinematics._jcs` defines them."""
+    """Joint centres ``[F, J, 3]`` (the distal segments' origins rP) and JCS axes ``[F, J, 3, 3]``
+    (rows e1, e2, e3) of :func:`gojax.kinematics.joint_axes`."""
     centres, axes = [], []
     for j in model.joints:
-        Rp, _ = frames.segment_frame(q[:, j.proximal], "wu")
-        foot = model.kind_of(j.distal) == "foot"
-        Rd, od = frames.segment_frame(q[:, j.distal], "uw" if foot else "uv")
-        e1 = Rp[..., :, 2]
-        if j.role == "ankle":
-            e3 = Rd[..., :, 0]
-            e2 = _unit(np.cross(e1, e3))
-        else:
-            e3 = Rd[..., :, 1]
-            e2 = _unit(np.cross(e3, e1))
-        centres.append(od)
-        axes.append(np.stack([e1, e2, e3], axis=-2))
+        centres.append(natural.split(q[:, j.distal])[1])
+        axes.append(np.stack(joint_axes(model, j, q), axis=-2))
     F = q.shape[0]
     return _stack(centres, F, (3,)), _stack(axes, F, (3, 3))
 
