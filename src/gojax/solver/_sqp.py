@@ -17,8 +17,10 @@ constraints ``Phi(Q) = 0`` — but solved with its structure in view:
 * **One constrained Gauss-Newton step per iteration, all frames in lock-step.** The
   quadratic programme ``min 1/2 xi^T H xi + g^T xi  s.t.  Phi_J + J xi = 0`` is solved
   by its Schur complement ``(J H^-1 J^T) lambda = Phi_J - J H^-1 g``, a small
-  symmetric positive-definite system per frame (factored by an unrolled Cholesky that
-  vectorises across frames). ``J`` comes from autodiff of each group of joint-constraint
+  symmetric positive-definite system per frame, factored by a Cholesky unrolled over the
+  matrix entries so that it vectorises across frames. Joint equations couple only through
+  the segments they share, so the system is sparse; it is eliminated leaves first (a chain
+  or a tree of joints: no fill) and the factor's zero entries are skipped. ``J`` comes from autodiff of each group of joint-constraint
   primitives with respect to the natural coordinates of the segments it touches, then
   the chain rule to their motions. Every built-in primitive is a polynomial of degree 1
   or 2 in ``Q`` (:attr:`~gojax.JointConstraint.degree`), so its Jacobian is ``J0 + H0 Q``
@@ -66,7 +68,8 @@ from ._moments import MarkerMoments, marker_moments
 __all__ = ["solve_sqp", "project_to_rigid", "full_multipliers", "marker_gradient_hessian", "constraint_violation"]
 
 #: Largest number of joint equations for which the Schur system is factored by the
-#: unrolled (frame-vectorised) Cholesky; above it LAPACK's batched solve is used.
+#: unrolled (frame-vectorised) sparse Cholesky (both legs with PPS: 26); above it LAPACK's
+#: batched solve is used.
 UNROLLED_CHOLESKY_MAX = 32
 
 
@@ -223,37 +226,37 @@ def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05, groups=No
     some frames (seen on OpenSim subject01 with PPS)."""
     F, S = q.shape[:2]
     g, inertia, W, c = marker_gradient_hessian(q, mom)
-    inertia_inv = _inverse_sym3(inertia)  # [F, S, 3, 3]
-    Winv = 1.0 / W  # [F, S]
+    inertia_inv = _inverse_sym3(inertia)
+    Winv = 1.0 / W
 
-    def h_inv(x, idx):  # H^-1 x for x [F, ..., t, 6] of the segments idx [t], elementwise
-        extra = x.ndim - 3
-        Ii = inertia_inv[:, idx].reshape((F,) + (1,) * extra + (len(idx), 3, 3))
-        wi = Winv[:, idx].reshape((F,) + (1,) * extra + (len(idx), 1))
+    def h_inv(x, s):  # H_s^-1 x for x [..., 6] of segment s (x batched over frames first)
+        Ii, wi = inertia_inv[:, s], Winv[:, s]
+        extra = x.ndim - 2
+        Ii = Ii.reshape((F,) + (1,) * extra + (3, 3))
+        wi = wi.reshape((F,) + (1,) * (extra + 1))
         return jnp.concatenate([jnp.sum(Ii * x[..., None, :3], -1), x[..., 3:] * wi], -1)
 
-    every = np.arange(S)
-    Hg = h_inv(g, every)  # [F, S, 6]
+    Hg = jnp.stack([h_inv(g[:, s], s) for s in range(S)], axis=1)  # [F, S, 6]
     groups = group_jacobians(model, q, c, groups)
     if not groups:
         xi = -Hg
         return _move(q, xi, c), xi, jnp.zeros((F, 0), q.dtype), jnp.zeros((F, 0), q.dtype)
-    index = [np.asarray(segs) for _, _, segs, _ in groups]
-    HJ = [h_inv(J, idx) for (_, J, _, _), idx in zip(groups, index)]  # [F, k, t, 6]
+    HJ = [jnp.stack([h_inv(J[:, :, j], s) for j, s in enumerate(segs)], axis=2) for _, J, segs, _ in groups]
     rhs = jnp.concatenate(
-        [phi - jnp.sum(J * Hg[:, None, idx], axis=(-1, -2)) for (phi, J, _, _), idx in zip(groups, index)], axis=1
+        [phi - sum(jnp.sum(J[:, :, j] * Hg[:, None, s], -1) for j, s in enumerate(segs)) for phi, J, segs, _ in groups],
+        axis=1,
     )
     block_rows = []
-    coupled = []  # which pairs of groups share a segment: the structure of the Schur matrix
-    for pa, Ja, sa, _ in groups:
+    coupled = []
+    for _a, (pa, Ja, sa, _) in enumerate(groups):
         row = []
         for b, (pb, _Jb, sb, _) in enumerate(groups):
             shared = [s for s in sa if s in sb]
             coupled.append(np.full((pa.shape[1], pb.shape[1]), bool(shared)))
             if shared:
-                A = Ja[:, :, [sa.index(s) for s in shared]]  # [F, ka, n, 6]
-                B = HJ[b][:, :, [sb.index(s) for s in shared]]  # [F, kb, n, 6]
-                row.append(jnp.sum(A[:, :, None] * B[:, None], axis=(-1, -2)))
+                row.append(
+                    sum(jnp.einsum("fai,fbi->fab", Ja[:, :, sa.index(s)], HJ[b][:, :, sb.index(s)]) for s in shared)
+                )
             else:
                 row.append(jnp.zeros((F, pa.shape[1], pb.shape[1]), q.dtype))
         block_rows.append(jnp.concatenate(row, axis=2))
@@ -261,11 +264,12 @@ def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05, groups=No
     pattern = np.block([[coupled[a * G + b] for b in range(G)] for a in range(G)])
     lam = _spd_solve(jnp.concatenate(block_rows, axis=1), rhs, pattern)  # group order
     offsets = np.cumsum([0] + [p.shape[1] for p, _, _, _ in groups])
-    corr = jnp.zeros((F, S, 6), q.dtype)
-    for k, idx in enumerate(index):
+    corr = [jnp.zeros((F, 6), q.dtype) for _ in range(S)]
+    for k, (_, _J, segs, _) in enumerate(groups):
         lk = lam[:, offsets[k] : offsets[k + 1]]
-        corr = corr.at[:, idx].add(jnp.sum(HJ[k] * lk[:, :, None, None], axis=1))
-    xi = -(Hg + corr)
+        for j, s in enumerate(segs):
+            corr[s] = corr[s] + jnp.sum(HJ[k][:, :, j] * lk[..., None], axis=1)
+    xi = -(Hg + jnp.stack(corr, axis=1))
     xi = xi * jnp.minimum(1.0, max_step / jnp.maximum(jnp.max(jnp.abs(xi), axis=(-1, -2), keepdims=True), 1e-300))
     inverse = np.argsort(np.concatenate([rows for _, _, _, rows in groups]))
     phi = jnp.concatenate([p for p, _, _, _ in groups], axis=1)
