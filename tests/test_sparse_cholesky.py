@@ -38,7 +38,7 @@ def _fill(pattern, order):
     return fill
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(
     sizes=st.lists(st.integers(1, 5), min_size=1, max_size=7),
     seed=st.integers(0, 2**31 - 1),
@@ -80,3 +80,19 @@ def test_dense_pattern_is_the_plain_cholesky(n):
     A = M @ np.swapaxes(M, 1, 2) + n * np.eye(n)
     b = rng.normal(size=(3, n))
     np.testing.assert_allclose(np.asarray(_spd_solve(A, b)), np.linalg.solve(A, b[..., None])[..., 0], rtol=1e-11)
+
+
+@pytest.mark.parametrize("joints,side", [("PPS", "right"), ("SSS", "both"), ("PPS", "both"), ("UHS", "left")])
+def test_the_joint_models_schur_systems_are_eliminated_without_fill(joints, side):
+    """The structure the fast solver factors: groups of joint equations coupled where they share
+    a segment (as in ``gojax.solver._sqp._step``)."""
+    import gojax as gj
+    from gojax.solver import joint_groups
+
+    groups = joint_groups(gj.synthetic.subject_model(joints, side), derivatives=False)
+    blocks = [
+        [np.full((len(a.rows), len(b.rows)), bool(set(a.segments) & set(b.segments))) for b in groups] for a in groups
+    ]
+    pattern = np.block(blocks)
+    assert _fill(pattern, elimination_order(pattern)) == 0
+    assert not pattern.all()  # sparse: the order has something to skip

@@ -121,20 +121,23 @@ def _inverse_sym3(A):
 
 def elimination_order(pattern: np.ndarray) -> np.ndarray:
     """A fill-reducing order of the unknowns of a symmetric system with the structure
-    ``pattern`` (``[n, n]`` bool, True where an entry may be nonzero): minimum degree,
-    ties by index. For joint equations coupled through the segments they share (a chain or
-    a tree of joints) it eliminates from the leaves inwards and the factor has no fill."""
+    ``pattern`` (``[n, n]`` bool, True where an entry may be nonzero): the reverse of a
+    maximum cardinality search (Tarjan & Yannakakis 1984; ties by index). When the
+    structure is chordal, as that of joint equations coupled through the segments they
+    share is (every segment's equations form a clique, and the segments a tree), the order
+    eliminates without fill; otherwise it is a heuristic."""
     n = pattern.shape[0]
     adj = [set(np.flatnonzero(pattern[i])) - {i} for i in range(n)]
-    left, order = set(range(n)), []
+    weight = np.zeros(n, int)
+    visited: list[int] = []
+    left = set(range(n))
     while left:
-        i = min(left, key=lambda k: (len(adj[k] & left), k))
-        nb = adj[i] & left
-        for k in nb:
-            adj[k] |= nb - {k}
-        order.append(i)
+        i = max(left, key=lambda k: (weight[k], -k))
+        visited.append(i)
         left.remove(i)
-    return np.asarray(order, dtype=int)
+        for k in adj[i] & left:
+            weight[k] += 1
+    return np.asarray(visited[::-1], dtype=int)
 
 
 def _spd_solve(
