@@ -4,7 +4,7 @@ fields (segment indices), its array constants stacked, evaluated by one vmapped 
 Grouping does not change a single residual; it changes how many operations JAX traces and
 XLA compiles for the constraints and for every derivative of them (the solver's Jacobians,
 the KKT conditions of the fallback methods and of implicit differentiation): a bilateral
-parallel-mechanism model has 26 joint equations in 8 groups instead of 22 primitives.
+parallel-mechanism model (PPS) has 26 joint equations in 12 groups instead of 22 primitives.
 """
 
 from __future__ import annotations
