@@ -1,7 +1,7 @@
 """Joint-constraint primitives in groups: every primitive of one class and one set of static
 fields (segment indices), its array constants stacked, evaluated by one vmapped call.
 
-Grouping does not change a single residual; it changes how many operations JAX traces and
+Grouping changes no residual beyond rounding; it changes how many operations JAX traces and
 XLA compiles for the constraints and for every derivative of them (the solver's Jacobians,
 the KKT conditions of the fallback methods and of implicit differentiation): a bilateral
 parallel-mechanism model (PPS) has 26 joint equations in 12 groups instead of 22 primitives.

@@ -59,7 +59,7 @@ class _JointGroup(eqx.Module):
 def _taylor(g: _JointGroup, degree: int) -> dict:
     """``phi0``, ``J0`` and (degree 2) ``H0`` of a group at ``x = 0``, by forward-mode autodiff
     in one nested pass (``jax.jacfwd`` of ``jax.jacfwd``, the lower derivatives carried as
-    auxiliary outputs): a third of the operations of ``jacrev`` plus ``hessian`` to compile."""
+    auxiliary outputs): fewer than half the operations of ``jacrev`` plus ``hessian`` to compile."""
     x0, q0 = jnp.zeros(12 * len(g.segments)), jnp.zeros((g.n_segments, 12))
 
     def value(x):
