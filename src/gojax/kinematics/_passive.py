@@ -20,7 +20,7 @@ from .._errors import InputError
 from ..geometry import _frames as frames
 from ..geometry import _natural as natural
 from ..model._model import Model
-from . import _jcs
+from ._jcs import joint_angles_displacements  # LAPACK-free (inverse3): the path programs need none
 
 __all__ = [
     "PATH_CHUNK",
@@ -77,21 +77,13 @@ def reference_pose(model: Model, joint: str) -> jnp.ndarray:
     return jnp.stack(qs)
 
 
-def _angles_displacements(model, j, q):
-    """:func:`gojax.kinematics.joint_angles_displacements` (degrees, mm) of joint ``j`` at ``q``: its
-    frames, axes (:func:`gojax.kinematics.joint_axes`) and decomposition invert their 3x3 matrices
-    by :func:`gojax.geometry._natural.inverse3`, so the path's programs have no LAPACK custom call
-    (see :func:`mechanism_path`)."""
-    return _jcs.joint_angles_displacements(model, j, q)
-
-
 def _equations(model, j, q_base, target_deg):
     def fn(x, args):
         q = q_base.at[j.distal].set(x)
         rigid = natural.rigid_body_constraints(
             x, model.length[j.distal], model.alpha[j.distal], model.beta[j.distal], model.gamma[j.distal]
         )
-        fe = _angles_displacements(model, j, q)[0][0]
+        fe = joint_angles_displacements(model, j, q)[0][0]
         return jnp.concatenate([rigid, j(q), jnp.atleast_1d((fe - args) / 57.29577951308232)])
 
     return fn
@@ -171,8 +163,9 @@ def relative_motion_jacobian(model: Model, joint: str, q=None) -> np.ndarray:
 def _reference_flexion(model: Model, joint: str):
     j = model.joint(joint)
     q_ref = reference_pose(model, joint)
-    x0, res0 = _newton(model, j, q_ref)(q_ref[j.distal], _angles_displacements(model, j, q_ref)[0][0])
-    return x0, res0, _angles_displacements(model, j, q_ref)[0][0]
+    fe0 = joint_angles_displacements(model, j, q_ref)[0][0]
+    x0, res0 = _newton(model, j, q_ref)(q_ref[j.distal], fe0)
+    return x0, res0, fe0
 
 
 @eqx.filter_jit
@@ -201,7 +194,7 @@ def _path_chunk(model: Model, joint: str, grid, xs, target):
     nearest = jnp.argmin(jnp.abs(grid[None, :] - target[:, None]), axis=1)
     x, res = jax.vmap(solve)(xs[nearest], target)
     q = jnp.broadcast_to(q_ref, (target.shape[0],) + q_ref.shape).at[:, j.distal].set(x)
-    ang, disp = _angles_displacements(model, j, q)
+    ang, disp = joint_angles_displacements(model, j, q)
     return q, ang, disp, res
 
 

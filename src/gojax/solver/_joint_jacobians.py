@@ -98,11 +98,7 @@ def joint_residuals(groups: list[_JointGroup], q: Float[Array, "F S 12"]) -> Flo
         return jnp.zeros((F, 0), q.dtype)
     phis, rows = [], []
     for g in groups:
-        if g.J0 is not None:
-            phis.append(natural_jacobian(g, q)[0])
-        else:
-            x = q[:, np.asarray(g.segments)].reshape(F, -1)
-            phis.append(jax.vmap(g.residuals)(x, q))
+        phis.append(natural_jacobian(g, q)[0] if g.J0 is not None else jax.vmap(g.primitives)(q))
         rows.extend(g.rows)
     return jnp.concatenate(phis, axis=1)[:, np.argsort(np.asarray(rows))]
 

@@ -11,6 +11,7 @@ the total weight ``W``, the mean ``n_bar``, and the second moments ``sum w dn dn
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -56,27 +57,15 @@ def marker_moments(model, markers: Float[Array, "F M 3"], weights: Float[Array, 
             markers.reshape(markers.shape[0], S, slots, 3),
             weights.reshape(weights.shape[0], S, slots),
         )
-    out = []
-    for s in range(model.n_segments):
+    parts = []
+    for s in range(S):  # segments with different numbers of markers: one at a time
         idx = np.flatnonzero(seg == s)
-        w = weights[:, idx]  # [F, k]
-        n = model.marker_coords[idx]  # [k, 3]
-        m = markers[:, idx]  # [F, k, 3]
-        W = jnp.sum(w, axis=-1)
-        safe = jnp.where(W > 0, W, 1.0)[:, None]
-        n_bar = (w @ n) / safe
-        m_bar = jnp.sum(w[..., None] * m, axis=1) / safe
-        dn = n[None] - n_bar[:, None]  # [F, k, 3]
-        wdn = w[..., None] * dn
-        M = jnp.sum(wdn[..., :, None] * dn[..., None, :], axis=1)
-        P = jnp.sum(wdn[..., :, None] * m[..., None, :], axis=1)
-        out.append((W, jnp.sum(w > 0, axis=-1).astype(markers.dtype), n_bar, M, P, m_bar))
-    W, count, n_bar, M, P, m_bar = (jnp.stack(x, axis=1) for x in zip(*out))
-    return MarkerMoments(weight=W, count=count, mean_coords=n_bar, coords_moment=M, cross_moment=P, measured_mean=m_bar)
+        parts.append(_moments(model.marker_coords[idx][None], markers[:, idx][:, None], weights[:, idx][:, None]))
+    return jax.tree_util.tree_map(lambda *x: jnp.concatenate(x, axis=1), *parts)
 
 
 def _moments(n: Float[Array, "S k 3"], m: Float[Array, "F S k 3"], w: Float[Array, "F S k"]) -> MarkerMoments:
-    """:func:`marker_moments` of segments with ``k`` marker slots each."""
+    """:func:`marker_moments` of segments with ``k`` markers (or marker slots) each."""
     W = jnp.sum(w, axis=-1)
     safe = jnp.where(W > 0, W, 1.0)[..., None]
     n_bar = jnp.sum(w[..., None] * n, axis=-2) / safe
