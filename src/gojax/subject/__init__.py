@@ -11,7 +11,7 @@ X anterior, Y up, Z right (:func:`load_standard`).
 """
 
 from .._errors import MarkerSetError, SubjectError
-from ._bilateral import BilateralCalibration, calibrate_limbs, combined_fit_check, static_limbs
+from ._bilateral import PELVIS_MARKER_WEIGHT, BilateralCalibration, calibrate_limbs, combined_fit_check, static_limbs
 from ._calibration import build_model, calibrate_static
 from ._detection import detect_markerset, get_markerset, markerset_from_labels
 from ._fit_check import check_fit
@@ -72,6 +72,7 @@ __all__ = [
     "calibrate_static",
     "Calibration",
     "BilateralCalibration",
+    "PELVIS_MARKER_WEIGHT",
     "calibrate_limbs",
     "static_limbs",
     "combined_fit_check",

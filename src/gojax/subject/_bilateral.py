@@ -6,7 +6,9 @@ calibrates each limb on its own quiet window (its mid-stance). The two are then 
 :func:`gojax.model.bilateral_model`: the pelvis (its shape, markers and pose) is the right
 calibration's, and the left hip centre, found in the left calibration's pelvis, is carried into
 that pelvis through the pelvis's orthonormal frame (the two pelvises are the same landmarks; on
-common frames they coincide and the hip point is unchanged to rounding).
+common frames they coincide and the hip point is unchanged to rounding). The joined model weights
+the pelvis markers :data:`PELVIS_MARKER_WEIGHT` (the pelvis follows its bony markers, not the two
+thighs' soft tissue).
 
 :func:`calibrate_limbs` is the forgiving form (``gojax solve``'s default): both limbs where the
 static and the trial's labels have the markers of both, else the one limb they have, with what the
@@ -47,7 +49,14 @@ from ._protocols import MARKERSETS
 from ._static import Calibration, _resolve, calibrate_limb, prepared_trial
 from ._trials import centroid_travel, rename_labels
 
-__all__ = ["BilateralCalibration", "calibrate_limbs", "combined_fit_check", "per_side", "static_limbs"]
+__all__ = [
+    "BilateralCalibration",
+    "PELVIS_MARKER_WEIGHT",
+    "calibrate_limbs",
+    "combined_fit_check",
+    "per_side",
+    "static_limbs",
+]
 
 _SIDES = ("right", "left")
 
@@ -132,12 +141,15 @@ class BilateralCalibration:
         return prepared_trial(trial, self.model, self.virtual)
 
     def info(self) -> dict:
-        """JSON-friendly description: each limb's :meth:`~gojax.subject.Calibration.info`."""
+        """JSON-friendly description: each limb's :meth:`~gojax.subject.Calibration.info`, and the
+        markers whose least-squares weight is not 1."""
+        weights = zip(self.model.marker_labels, np.asarray(self.model.marker_weights).tolist())
         return {
             "side": "both",
             "joints": dict(self.joints),
             "static": self.static_name,
             "markerset": self.markerset.name,
+            "marker_weights": {lab: w for lab, w in weights if w != 1.0},
             "right": self.right.info(),
             "left": self.left.info(),
             "notes": list(self.notes),
@@ -207,10 +219,32 @@ def _sided(cal: Calibration, side: str) -> Calibration:
     )
 
 
-def _joined(right: Calibration, left: Calibration, joints: dict) -> BilateralCalibration:
+#: Weight of each pelvis marker in the bilateral model's least squares (every other marker's is 1;
+#: ``weights={label: w}`` of :func:`gojax.calibrate_static` overrides it). The pelvis markers lie on
+#: bone (ASIS, PSIS, sacrum), while the thighs' move with soft tissue (16 mm RMS on OpenSim's
+#: subject01): at equal weights the two thighs pull the one pelvis 9-11 mm RMS off its three markers,
+#: about 3 deg, and its obliquity has r = 0.35 with the inter-ASIS line's own (SSS, subject01); at 10,
+#: the weight of OpenSim's shipped gait2354 setup for the same markers, 2-3 mm and r = 0.93
+#: (tests/test_bilateral_real.py). The single-limb model keeps the seed's equal weights.
+PELVIS_MARKER_WEIGHT = 10.0
+
+
+def _pelvis_weighted(model: Model, weights: dict | None) -> Model:
+    """``model`` with :data:`PELVIS_MARKER_WEIGHT` on its pelvis markers, except those that ``weights``
+    (the caller's) sets and virtual points."""
+    given = set(weights or ())
+    pelvis = {
+        lab: PELVIS_MARKER_WEIGHT
+        for lab, s in zip(model.marker_labels, model.marker_segment)
+        if s == PELVIS and lab not in given and not lab.startswith(VIRTUAL_PREFIX)
+    }
+    return model.with_weights(pelvis) if pelvis else model
+
+
+def _joined(right: Calibration, left: Calibration, joints: dict, weights: dict | None) -> BilateralCalibration:
     right, left = _sided(right, "right"), _sided(left, "left")
     left_model = _carried_hip(left.model, left.q_ref, right.q_ref)
-    model = bilateral_model(right.model, left_model)
+    model = _pelvis_weighted(bilateral_model(right.model, left_model), weights)
     q_ref = np.empty((7, 12))
     q_ref[list(RIGHT_LIMB)] = right.q_ref
     q_ref[list(LEFT_LIMB[:3])] = left.q_ref[:3]
@@ -227,7 +261,7 @@ def calibrate_bilateral(static: Trial, joints, markerset, functional, *, frames,
     functional = per_side(functional or {}, "functional")
     right = _calibrate_limb(static, "right", joints, markerset, functional, frames, None, **options)
     left = _calibrate_limb(static, "left", joints, markerset, functional, frames, right, **options)
-    return _joined(right, left, joints)
+    return _joined(right, left, joints, options.get("weights"))
 
 
 #: The limb landmarks a model needs, in words (alternatives: "MFE or THI" for lateral-only protocols).
@@ -347,7 +381,7 @@ def calibrate_limbs(
     if not cals:
         raise errors["right"]
     if len(cals) == 2:
-        return _joined(cals["right"], cals["left"], joints), {}
+        return _joined(cals["right"], cals["left"], joints, options.get("weights")), {}
     cal = next(iter(cals.values()))
     for s in errors:
         lacking.setdefault(s, _static_lacks(static, s, markerset, cal.markerset.name))

@@ -52,7 +52,8 @@ def calibrate_static(
             "quiet", or frame indices.
         quiet_seconds: length (s) of the quiet window of a dynamic trial.
         units: length units override when ``static`` is a path.
-        weights: optional per-marker weights ``{label: w}``.
+        weights: optional per-marker weights ``{label: w}`` (default 1; with ``side="both"``, the
+            pelvis markers' default is :data:`gojax.subject.PELVIS_MARKER_WEIGHT`).
         mechanism_reference: "static" (default): P mechanisms have their reference pose at
             the static (see :func:`align_mechanisms`); "frames": the published constants
             stay in each segment's anatomical frame (frames coincide at the reference).
