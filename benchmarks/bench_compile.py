@@ -30,9 +30,9 @@ Inside each process, ``jax.monitoring`` listeners count the persistent-cache hit
 and sum the tracing, lowering and XLA-compile (or cache read) durations of the two solve
 calls; the cache directory is listed after each run (files and bytes), so that a cache that
 is not written or not hit shows up in the table. The persistent cache stores XLA's compiled
-executables; gojax's program cache (``gojax-programs`` in the same folder) stores the solver's
-own compiled executables, so that a warm process neither traces, lowers nor compiles the solver
-(its loading time is counted with the compilation).
+executables; gojax's program cache (``gojax-programs`` in the same folder) stores the traced
+programs, so that a warm process neither traces nor lowers the solver (its loading time is
+counted with the compilation).
 
 Writes ``benchmarks/results/compile.json`` and ``compile.md`` (or ``--out DIR``) and prints
 the Markdown table.

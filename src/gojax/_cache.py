@@ -6,13 +6,12 @@ seconds on a CPU). Two caches keep that work:
 - JAX's persistent compilation cache (:func:`enable_compilation_cache`): compiled XLA
   executables on disk, keyed by the lowered program, so a later process skips the XLA
   compilation but still traces and lowers the program (seconds for a parallel mechanism);
-- gojax's program cache (:func:`run_program`): compiled programs, keyed by what determines
+- gojax's program cache (:func:`run_program`): traced programs, keyed by what determines
   them (gojax's source, the JAX version and flags, the structure and static settings of
   the model and solver, the shapes of the arrays), in memory and, when the persistent
-  cache is on, as serialised executables (:mod:`jax.experimental.serialize_executable`) in
-  its ``gojax-programs`` sub-folder, so that a later process loads the solver in a second
-  instead of tracing, lowering and compiling it, and without JAX's export wrapper, whose
-  call imports scipy for LAPACK (0.3 s) even where the program calls none.
+  cache is on, serialised by :mod:`jax.export` in its ``gojax-programs`` sub-folder, so that
+  a later process loads a program in milliseconds instead of tracing it (seconds), and
+  JAX's cache serves its compilation.
 
 ``benchmarks/bench_compile.py`` and ``benchmarks/bench_process.py`` measure both.
 :func:`enable_compilation_cache` (or :func:`gojax.configure`) turns the disk caches on; the
@@ -25,7 +24,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
-import pickle
 import sys
 import tempfile
 import time
@@ -139,36 +137,12 @@ def program_folder() -> Path | None:
 @functools.cache
 def _installation() -> str:
     """What a process cannot change once JAX runs: gojax's source, the JAX and jaxlib
-    versions, the backend, its device and platform version, and the host's CPU (read once:
-    the package metadata is files)."""
+    versions, the backend and its device (read once: the package metadata is files)."""
     from importlib.metadata import version
 
-    device = jax.devices()[0]
     return "\0".join(
-        [
-            _source_digest(),
-            jax.__version__,
-            version("jaxlib"),
-            jax.default_backend(),
-            str(device.device_kind),
-            str(device.client.platform_version),
-            _host_cpu(),
-        ]
+        [_source_digest(), jax.__version__, version("jaxlib"), jax.default_backend(), str(jax.devices()[0].device_kind)]
     )
-
-
-def _host_cpu() -> str:
-    """The CPU's model and instruction-set flags (Linux), else its architecture: a compiled CPU
-    program uses the instructions of the machine that compiled it, so a cache folder shared by
-    machines of other CPUs (a network home) keeps one entry per kind of CPU."""
-    import platform
-
-    try:
-        lines = Path("/proc/cpuinfo").read_text().splitlines()
-    except OSError:
-        return platform.machine()
-    wanted = ("model name", "flags", "Features", "CPU part")
-    return "\n".join(sorted({ln.split(":", 1)[1].strip() for ln in lines if ln.split(":")[0].strip() in wanted}))
 
 
 def _program_key(name: str, static, treedef, leaves) -> str:
@@ -190,52 +164,29 @@ def _program_key(name: str, static, treedef, leaves) -> str:
 
 
 def _load(path: Path):
-    """The compiled program stored at ``path`` (None when there is none, or it is damaged or
-    foreign: then deleted)."""
-    from jax.experimental import serialize_executable
+    """The program stored at ``path`` (None when there is none, or it is damaged: then deleted)."""
+    from jax import export
 
     try:
-        blob = path.read_bytes()
+        exported = export.deserialize(bytearray(path.read_bytes()))
     except FileNotFoundError:
         return None
-    try:
-        lapack, executable, in_tree, out_tree = pickle.loads(blob)
-        if lapack:  # its LAPACK calls need JAX's LAPACK kernels, which import scipy (0.3 s): only then
-            from jax._src.lax import linalg
-
-            linalg.initialize_lapack()
-        program = serialize_executable.deserialize_and_load(executable, in_tree, out_tree)
     except Exception as e:  # noqa: BLE001 - a damaged or foreign entry is replaced, never trusted
         warnings.warn(
-            f"gojax: the cached program {path.name} could not be loaded ({e}); compiling it again", stacklevel=3
+            f"gojax: the cached program {path.name} could not be loaded ({e}); tracing it again", stacklevel=3
         )
         path.unlink(missing_ok=True)
         return None
     os.utime(path)  # recently used: pruned last
-    return program
+    return jax.jit(exported.call)
 
 
-def _compiled(flat, leaves):
-    """``flat`` compiled for ``leaves``, and whether it calls LAPACK. JAX's persistent cache is
-    bypassed: an executable that JAX loaded from it serialises without some of its functions
-    on the CPU, while a fresh one serialises whole."""
-    from jax._src import config
-
-    lowered = flat.lower(*leaves)
-    with config.enable_compilation_cache(False):
-        compiled = lowered.compile()
-    return compiled, "lapack_" in lowered.as_text()
-
-
-def _store(path: Path, compiled, lapack: bool) -> None:
-    from jax.experimental import serialize_executable
-
+def _store(path: Path, exported) -> None:
     try:
-        executable, in_tree, out_tree = serialize_executable.serialize(compiled)
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
-            pickle.dump((lapack, executable, in_tree, out_tree), f)
+            f.write(exported.serialize())
         os.replace(tmp, path)  # atomic: another process reads the whole file or none
     except Exception as e:  # noqa: BLE001 - a cache that cannot be written costs time, not results
         print(f"gojax: could not store a compiled program in {path.parent} ({e})", file=sys.stderr)
@@ -261,9 +212,11 @@ def run_program(name: str, fn: Callable, static, dynamic) -> tuple:
     arrays, the program's inputs. ``fn`` returns a flat tuple of arrays. One device only:
     a sharded call goes through :func:`jax.jit` itself.
 
-    With the persistent cache on, the compiled executable is stored (a few MB) and a later
-    process loads it, with no tracing, lowering or XLA compilation. The entries are pickles:
-    like JAX's own cache, the folder must be the user's own.
+    With the persistent cache on, the traced program is stored by :mod:`jax.export` (its
+    StableHLO, a few hundred kB), and a later process loads it instead of tracing it; the
+    XLA compilation of it is then served by JAX's persistent cache. (Serialising the
+    compiled executable itself is not reliable on the CPU: one that JAX had loaded from its
+    own cache serialises without some of its functions.)
     """
     leaves, treedef = jax.tree_util.tree_flatten(dynamic)
     key = _program_key(name, static, treedef, leaves)
@@ -274,13 +227,19 @@ def run_program(name: str, fn: Callable, static, dynamic) -> tuple:
         if folder is None:
             program = flat
         else:
+            from jax import export
+
             path = folder / f"{name}-{key[:40]}.bin"
             t0 = time.perf_counter()
             program = _load(path)
             if program is not None:
                 jax.monitoring.record_event_duration_secs(PROGRAM_LOAD_EVENT, time.perf_counter() - t0)
             else:
-                program, lapack = _compiled(flat, leaves)
-                _store(path, program, lapack)
+                # LAPACK calls (the fallback methods' factorisations) have no cross-version
+                # guarantee; the key holds the exact jaxlib version, so none is needed here
+                everything = [export.DisabledSafetyCheck.custom_call("ALL")]
+                exported = export.export(flat, disabled_checks=everything)(*leaves)
+                _store(path, exported)
+                program = jax.jit(exported.call)  # the program later processes load: one XLA compilation
         _PROGRAMS[key] = program
     return program(*leaves)
