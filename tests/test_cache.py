@@ -16,12 +16,15 @@ def test_release_unmaps_compiled_programs_and_solving_goes_on():
     if memory_maps() is None:
         pytest.skip("/proc/self/maps not available (not Linux)")
     model, trial, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=6)
+    jax.clear_caches()
+    unheld = memory_maps()[0]
     before = gj.solve(model, trial)
     jax.block_until_ready(before.q)
     held = memory_maps()[0]
+    assert held > unheld + 100  # the solver's programs map hundreds of regions
     assert release_compiled_if_needed(1.0) is False  # far below the limit: nothing dropped
     assert release_compiled_if_needed(1e-9) is True
-    assert memory_maps()[0] < held - 500  # the solver's mappings are gone
+    assert memory_maps()[0] < held - 0.5 * (held - unheld)  # most of the solver's mappings are gone
     again = gj.solve(model, trial)  # compiles again
     np.testing.assert_array_equal(np.asarray(again.q), np.asarray(before.q))
 

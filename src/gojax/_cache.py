@@ -215,8 +215,10 @@ def run_program(name: str, fn: Callable, static, dynamic) -> tuple:
     With the persistent cache on, the traced program is stored by :mod:`jax.export` (its
     StableHLO, a few hundred kB), and a later process loads it instead of tracing it; the
     XLA compilation of it is then served by JAX's persistent cache. (Serialising the
-    compiled executable itself is not reliable on the CPU: one that JAX had loaded from its
-    own cache serialises without some of its functions.)
+    compiled executable itself is not reliable on the CPU, measured with jaxlib 0.10.2: one
+    compiled in a process that had loaded other executables, from JAX's cache or this one,
+    refers to their kernels by name, and a later process that loads it fails with "Function
+    iota.74_kernel not found".)
     """
     leaves, treedef = jax.tree_util.tree_flatten(dynamic)
     key = _program_key(name, static, treedef, leaves)
