@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import optimistix as optx
 from jaxtyping import Array, Float
 
 from ..model._model import Model, _frame_constraints, _frame_markers
@@ -42,6 +41,8 @@ def _code(ok, finite):
 
 def kkt_frame(model: Model, method: KKTNewton, constraint_tol: float, q0, lam0, m, w):
     """One frame by :class:`optimistix.Newton` on :func:`kkt_residual`: ``(q, lam, code, steps)``."""
+    import optimistix as optx  # on first use (a third of a second), as in _sqp
+
     S = model.n_segments
     nq = 12 * S
     x0 = jnp.concatenate([q0.reshape(-1), lam0])
@@ -57,6 +58,8 @@ def kkt_frame(model: Model, method: KKTNewton, constraint_tol: float, q0, lam0, 
 def al_frame(model: Model, method: AugmentedLagrangian, constraint_tol: float, q0, lam0, m, w):
     """One frame by the augmented Lagrangian around :class:`optimistix.GaussNewton`:
     ``(q, lam, code, steps)``."""
+    import optimistix as optx  # on first use, as in _sqp
+
     S = model.n_segments
     sw = jnp.sqrt(w)[:, None]
 

@@ -50,13 +50,13 @@ converge on (redundant constraints, bad starts).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 from jaxtyping import Array, Float
 
 from ..geometry import _frames as frames
@@ -329,47 +329,61 @@ def full_multipliers(model: Model, q, lam_joint, markers, weights, groups=None) 
     return jnp.concatenate([lam_r.reshape(F, 6 * S), lam_joint], axis=-1)
 
 
-class _LockStepSQP(optx.AbstractRootFinder):
-    """The rigid-segment Gauss-Newton SQP as an optimistix solver: :func:`optimistix.root_find`
-    runs the loop (its while loop, step count and termination), each ``step`` moves every
-    frame not yet done by :func:`_step`. The state is per frame: joint multipliers, done
-    (last step <= ``step_tol``, or non-finite), non-finite, steps taken. The loop ends
-    when every frame is done or after ``max_steps``. ``fn`` is unused (the problem is in
-    ``args = (model, moments, joint groups)``); derivatives of the solution come from
-    :func:`gojax.solver.implicit_solution`, not from optimistix."""
+@functools.cache
+def _lock_step_sqp() -> type:
+    """The class :class:`_LockStepSQP`, defined on first use: importing optimistix takes a third
+    of a second, which a process that loads the solver's traced program from the program cache
+    (:func:`gojax.solver.run_program`) never needs."""
+    import optimistix as optx
 
-    n_joint: int = eqx.field(static=True)
-    max_step: float = eqx.field(static=True)
-    step_tol: float = eqx.field(static=True)
-    rtol: float = eqx.field(static=True, default=0.0)
-    atol: float = eqx.field(static=True, default=0.0)
-    norm: Callable = eqx.field(static=True, default=optx.max_norm)
+    class _LockStepSQP(optx.AbstractRootFinder):
+        """The rigid-segment Gauss-Newton SQP as an optimistix solver: :func:`optimistix.root_find`
+        runs the loop (its while loop, step count and termination), each ``step`` moves every
+        frame not yet done by :func:`_step`. The state is per frame: joint multipliers, done
+        (last step <= ``step_tol``, or non-finite), non-finite, steps taken. The loop ends
+        when every frame is done or after ``max_steps``. ``fn`` is unused (the problem is in
+        ``args = (model, moments, joint groups)``); derivatives of the solution come from
+        :func:`gojax.solver.implicit_solution`, not from optimistix."""
 
-    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
-        F = y.shape[0]
-        return (jnp.zeros((F, self.n_joint), y.dtype), jnp.zeros(F, bool), jnp.zeros(F, bool), jnp.zeros(F, jnp.int32))
+        n_joint: int = eqx.field(static=True)
+        max_step: float = eqx.field(static=True)
+        step_tol: float = eqx.field(static=True)
+        rtol: float = eqx.field(static=True, default=0.0)
+        atol: float = eqx.field(static=True, default=0.0)
+        norm: Callable = eqx.field(static=True, default=optx.max_norm)
 
-    def step(self, fn, y, args, options, state, tags):
-        model, mom, groups = args
-        lam, done, nonfinite, steps = state
-        q_new, xi, _, lam_new = _step(model, y, mom, self.max_step, groups)
-        finite = jnp.all(jnp.isfinite(q_new), axis=(-1, -2)) & jnp.all(jnp.isfinite(lam_new), axis=-1)
-        # a frame is done once its step is negligible, or once it fails. The step closes
-        # the linearised joints exactly, so the residual left is of the order of the step
-        # squared (1e-14 for a 1e-7 step); it is checked after the loop.
-        small = jnp.max(jnp.abs(xi), axis=(-1, -2)) <= self.step_tol
-        active = ~done
-        update = active & finite
-        q = jnp.where(update[:, None, None], q_new, y)
-        lam = jnp.where(update[:, None], lam_new, lam)
-        state = (lam, done | small | ~finite, nonfinite | (active & ~finite), steps + active.astype(steps.dtype))
-        return q, state, None
+        def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+            F = y.shape[0]
+            return (
+                jnp.zeros((F, self.n_joint), y.dtype),
+                jnp.zeros(F, bool),
+                jnp.zeros(F, bool),
+                jnp.zeros(F, jnp.int32),
+            )
 
-    def terminate(self, fn, y, args, options, state, tags):
-        return jnp.all(state[1]), optx.RESULTS.successful
+        def step(self, fn, y, args, options, state, tags):
+            model, mom, groups = args
+            lam, done, nonfinite, steps = state
+            q_new, xi, _, lam_new = _step(model, y, mom, self.max_step, groups)
+            finite = jnp.all(jnp.isfinite(q_new), axis=(-1, -2)) & jnp.all(jnp.isfinite(lam_new), axis=-1)
+            # a frame is done once its step is negligible, or once it fails. The step closes
+            # the linearised joints exactly, so the residual left is of the order of the step
+            # squared (1e-14 for a 1e-7 step); it is checked after the loop.
+            small = jnp.max(jnp.abs(xi), axis=(-1, -2)) <= self.step_tol
+            active = ~done
+            update = active & finite
+            q = jnp.where(update[:, None, None], q_new, y)
+            lam = jnp.where(update[:, None], lam_new, lam)
+            state = (lam, done | small | ~finite, nonfinite | (active & ~finite), steps + active.astype(steps.dtype))
+            return q, state, None
 
-    def postprocess(self, fn, y, aux, args, options, state, tags, result):
-        return y, aux, {}
+        def terminate(self, fn, y, args, options, state, tags):
+            return jnp.all(state[1]), optx.RESULTS.successful
+
+        def postprocess(self, fn, y, aux, args, options, state, tags, result):
+            return y, aux, {}
+
+    return _LockStepSQP
 
 
 def solve_sqp(
@@ -436,9 +450,11 @@ def solve_sqp(
     n_joint = sum(j.n_equations for j in model.joints)
     groups = joint_groups(model)  # constant Jacobian parts, once outside the loop
 
+    import optimistix as optx
+
     sol = optx.root_find(
         lambda y, args: y,  # the loop's state is q; the step below is the method (see _LockStepSQP)
-        _LockStepSQP(n_joint=n_joint, max_step=max_step, step_tol=step_tol),
+        _lock_step_sqp()(n_joint=n_joint, max_step=max_step, step_tol=step_tol),
         q,
         args=(model, mom, groups),
         max_steps=max_steps,
