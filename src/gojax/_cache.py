@@ -163,14 +163,22 @@ def _program_key(name: str, static, treedef, leaves) -> str:
     return h.hexdigest()
 
 
+#: The first byte of a stored program: whether it calls LAPACK (the fallback methods' factorisations).
+_LAPACK, _NO_LAPACK = b"L", b"-"
+
+
 def _load(path: Path):
     """The program stored at ``path`` (None when there is none, or it is damaged: then deleted)."""
     from jax import export
 
     try:
-        exported = export.deserialize(bytearray(path.read_bytes()))
+        blob = path.read_bytes()
     except FileNotFoundError:
         return None
+    try:
+        if blob[:1] not in (_LAPACK, _NO_LAPACK):
+            raise ValueError("not a gojax program entry")
+        exported = export.deserialize(bytearray(blob[1:]))
     except Exception as e:  # noqa: BLE001 - a damaged or foreign entry is replaced, never trusted
         warnings.warn(
             f"gojax: the cached program {path.name} could not be loaded ({e}); tracing it again", stacklevel=3
@@ -178,15 +186,45 @@ def _load(path: Path):
         path.unlink(missing_ok=True)
         return None
     os.utime(path)  # recently used: pruned last
-    return jax.jit(exported.call)
+    return _called(exported, blob[:1] == _LAPACK)
 
 
-def _store(path: Path, exported) -> None:
+def _called(exported, lapack: bool):
+    """``exported`` as a function of its arrays (:func:`jax.jit` of its ``call``; XLA compiles it
+    on the first call, or JAX's persistent cache serves it). Lowering a call of an exported
+    program sets up JAX's CPU LAPACK kernels, whatever the program: that imports scipy, a third
+    of a second of a warm ``gojax solve``. For a program without a LAPACK call (``lapack``
+    false: the main solver's), that set-up is skipped during its one lowering."""
+    program = jax.jit(exported.call)
+    if lapack:
+        return program
+    lowered = []
+
+    def call(*args):
+        if lowered:
+            return program(*args)
+        lowered.append(True)
+        try:
+            from jax._src.export import _export
+
+            setup = _export._ensure_backends_initialized
+        except (ImportError, AttributeError):  # another JAX: its own set-up stays
+            return program(*args)
+        _export._ensure_backends_initialized = lambda platforms: None
+        try:
+            return program(*args)
+        finally:
+            _export._ensure_backends_initialized = setup
+
+    return call
+
+
+def _store(path: Path, exported, lapack: bool) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
-            f.write(exported.serialize())
+            f.write((_LAPACK if lapack else _NO_LAPACK) + exported.serialize())
         os.replace(tmp, path)  # atomic: another process reads the whole file or none
     except Exception as e:  # noqa: BLE001 - a cache that cannot be written costs time, not results
         print(f"gojax: could not store a compiled program in {path.parent} ({e})", file=sys.stderr)
@@ -241,7 +279,8 @@ def run_program(name: str, fn: Callable, static, dynamic) -> tuple:
                 # guarantee; the key holds the exact jaxlib version, so none is needed here
                 everything = [export.DisabledSafetyCheck.custom_call("ALL")]
                 exported = export.export(flat, disabled_checks=everything)(*leaves)
-                _store(path, exported)
-                program = jax.jit(exported.call)  # the program later processes load: one XLA compilation
+                lapack = "lapack" in exported.mlir_module()
+                _store(path, exported, lapack)
+                program = _called(exported, lapack)  # the program later processes load: one XLA compilation
         _PROGRAMS[key] = program
     return program(*leaves)
