@@ -36,6 +36,7 @@ model, trial, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=6)
 sol = gj.solve(model, trial)
 np.save(sys.argv[2], np.asarray(sol.q))
 print("compile_seconds", sol.timing.compile_seconds)
+print("imported", sorted(m for m in ("optimistix", "scipy") if m in sys.modules))
 """
 
 
@@ -47,7 +48,7 @@ def _solve_in_fresh_process(cache, out):
         [sys.executable, "-c", _SOLVE, str(cache), str(out)], capture_output=True, text=True, timeout=600
     )
     assert run.returncode == 0, run.stderr[-3000:]
-    return np.load(out), run.stderr
+    return np.load(out), run.stderr, run.stdout
 
 
 def test_program_cache_serves_later_processes_and_replaces_bad_entries(tmp_path):
@@ -56,23 +57,26 @@ def test_program_cache_serves_later_processes_and_replaces_bad_entries(tmp_path)
     served works as well (serialised executables did not: some of their functions went missing);
     a damaged entry is reported, replaced, and the answer is unchanged."""
     cache = tmp_path / "cache"
-    q1, _ = _solve_in_fresh_process(cache, tmp_path / "q1.npy")
+    q1, _, _ = _solve_in_fresh_process(cache, tmp_path / "q1.npy")
     programs = sorted((cache / "gojax-programs").glob("*.bin"))
     assert len(programs) == 1
-    q2, _ = _solve_in_fresh_process(cache, tmp_path / "q2.npy")
+    q2, _, out2 = _solve_in_fresh_process(cache, tmp_path / "q2.npy")
     assert sorted((cache / "gojax-programs").glob("*.bin")) == programs  # loaded, not compiled again
     np.testing.assert_array_equal(q2, q1)
+    # a process that loads the solver imports neither optimistix (nothing is traced) nor scipy
+    # (the program has no LAPACK call, so JAX's LAPACK set-up is skipped): 0.6 s of a command
+    assert "imported []" in out2, out2
     # JAX's cache holds the executable, gojax's does not: the new entry must be complete
     programs[0].unlink()
-    q3, _ = _solve_in_fresh_process(cache, tmp_path / "q3.npy")
-    q4, err4 = _solve_in_fresh_process(cache, tmp_path / "q4.npy")
+    q3, _, _ = _solve_in_fresh_process(cache, tmp_path / "q3.npy")
+    q4, err4, _ = _solve_in_fresh_process(cache, tmp_path / "q4.npy")
     assert "gojax:" not in err4, err4[-2000:]
     np.testing.assert_array_equal(q3, q1)
     np.testing.assert_array_equal(q4, q1)
     # a damaged entry: warned about, replaced, same answer
     path = next((cache / "gojax-programs").glob("*.bin"))
     path.write_bytes(path.read_bytes()[:1000])
-    q5, err5 = _solve_in_fresh_process(cache, tmp_path / "q5.npy")
+    q5, err5, _ = _solve_in_fresh_process(cache, tmp_path / "q5.npy")
     assert "could not be loaded" in err5, err5[-2000:]
     np.testing.assert_array_equal(q5, q1)
     assert path.stat().st_size > 1000  # stored again, whole
