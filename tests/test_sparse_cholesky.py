@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gojax.solver._sqp import _spd_solve, elimination_order
+from gojax.solver._sqp import _spd_solve, elimination_order, schur_pattern
 
 
 def _tree_pattern(sizes, parents):
@@ -84,15 +84,12 @@ def test_dense_pattern_is_the_plain_cholesky(n):
 
 @pytest.mark.parametrize("joints,side", [("PPS", "right"), ("SSS", "both"), ("PPS", "both"), ("UHS", "left")])
 def test_the_joint_models_schur_systems_are_eliminated_without_fill(joints, side):
-    """The structure the fast solver factors: groups of joint equations coupled where they share
-    a segment (as in ``gojax.solver._sqp._step``)."""
+    """The structure the fast solver factors (``schur_pattern``, as ``gojax.solver._sqp._step``
+    builds it): groups of joint equations coupled where they share a segment."""
     import gojax as gj
     from gojax.solver import joint_groups
 
     groups = joint_groups(gj.synthetic.subject_model(joints, side), derivatives=False)
-    blocks = [
-        [np.full((len(a.rows), len(b.rows)), bool(set(a.segments) & set(b.segments))) for b in groups] for a in groups
-    ]
-    pattern = np.block(blocks)
+    pattern = schur_pattern([(g.segments, len(g.rows)) for g in groups])
     assert _fill(pattern, elimination_order(pattern)) == 0
     assert not pattern.all()  # sparse: the order has something to skip

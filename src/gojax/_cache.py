@@ -198,12 +198,13 @@ def _called(exported, lapack: bool):
     program = jax.jit(exported.call)
     if lapack:
         return program
-    lowered = []
+    lowered = False
 
     def call(*args):
+        nonlocal lowered
         if lowered:
             return program(*args)
-        lowered.append(True)
+        lowered = True
         try:
             from jax._src.export import _export
 

@@ -140,6 +140,13 @@ def elimination_order(pattern: np.ndarray) -> np.ndarray:
     return np.asarray(visited[::-1], dtype=int)
 
 
+def schur_pattern(groups) -> np.ndarray:
+    """The structure of the Schur system ``J H^-1 J^T`` (``[n, n]`` bool) of joint-equation
+    groups given as ``(segments, number of equations)``, in group order: two groups' equations
+    are coupled where they share a segment (``H`` is block-diagonal per segment)."""
+    return np.block([[np.full((na, nb), bool(set(sa) & set(sb))) for sb, nb in groups] for sa, na in groups])
+
+
 def _spd_solve(
     A: Float[Array, "*b n n"], b: Float[Array, "*b n"], pattern: np.ndarray | None = None
 ) -> Float[Array, "*b n"]:
@@ -250,12 +257,10 @@ def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05, groups=No
         axis=1,
     )
     block_rows = []
-    coupled = []
-    for _a, (pa, Ja, sa, _) in enumerate(groups):
+    for pa, Ja, sa, _ in groups:
         row = []
         for b, (pb, _Jb, sb, _) in enumerate(groups):
             shared = [s for s in sa if s in sb]
-            coupled.append(np.full((pa.shape[1], pb.shape[1]), bool(shared)))
             if shared:
                 row.append(
                     sum(jnp.einsum("fai,fbi->fab", Ja[:, :, sa.index(s)], HJ[b][:, :, sb.index(s)]) for s in shared)
@@ -263,8 +268,7 @@ def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05, groups=No
             else:
                 row.append(jnp.zeros((F, pa.shape[1], pb.shape[1]), q.dtype))
         block_rows.append(jnp.concatenate(row, axis=2))
-    G = len(groups)
-    pattern = np.block([[coupled[a * G + b] for b in range(G)] for a in range(G)])
+    pattern = schur_pattern([(segs, p.shape[1]) for p, _, segs, _ in groups])
     lam = _spd_solve(jnp.concatenate(block_rows, axis=1), rhs, pattern)  # group order
     offsets = np.cumsum([0] + [p.shape[1] for p, _, _, _ in groups])
     corr = [jnp.zeros((F, 6), q.dtype) for _ in range(S)]
