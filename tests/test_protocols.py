@@ -225,3 +225,22 @@ def test_missing_units_inferred_from_body_size():
         tr = load_trial(shared_data("protocols", "bts_static_dynamic_sample28", "standing.C3D"))
     asis = np.nanmedian(tr.select(["r asis"])[:, 0, 1])  # Y up
     assert 0.8 < asis < 1.1  # the ASIS's height, m: millimetres read as such
+
+
+def test_lateral_only_plug_in_gait_both_limbs_parallel_mechanisms(tmp_path, capsys):
+    """The default command (both limbs, PPS) on a lateral-only Plug-in Gait trial with default
+    measurements, where the fast method's Gauss-Newton steps do not converge on a third of the
+    frames (large marker residuals, large multipliers): every frame with markers is solved
+    (exit 0; at b2e02a5, frame 184 was not, even after the fallback methods), and no re-solved
+    frame sits on another assembly of the mechanisms than its neighbours. At 60 Hz a frame's
+    marker RMS follows its neighbours' (by at most 0.4 mm on this trial); a frame on another
+    assembly jumped 5 mm above both (frames 181-183 at b2e02a5, re-solved from their own start)."""
+    tr = str(shared_data("protocols", "vicon_pig_sublabels_sample04", "sub_labels.c3d"))
+    rc = main(["solve", "-", tr, "--model", "PPS", "--out", str(tmp_path), "--no-plot", "--quiet"])
+    err = capsys.readouterr().err
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert rc == EXIT_OK, err[-3000:]
+    assert s["converged_frames"] == 219 and s["max_constraint_residual"] <= 1e-10, s["outcomes"]
+    rms = np.genfromtxt(tmp_path / "frames.csv", delimiter=",", skip_header=1, usecols=4)
+    above = rms[1:-1] - np.maximum(rms[:-2], rms[2:])  # NaN where a neighbour is unsolved
+    assert np.nanmax(above) <= 1.5, (np.nanargmax(above) + 1, np.nanmax(above))

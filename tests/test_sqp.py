@@ -10,6 +10,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import gojax as gj
 from gojax.model._model import _frame_markers
@@ -163,6 +165,40 @@ def test_the_fallback_runs_only_for_the_frames_that_need_it():
     plain = gj.solve(model, trial)
     assert bool(np.all(plain.converged)) and not bool(np.any(plain.used_fallback))
     assert np.all(np.asarray(plain.result) == SUCCESS)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.booleans(), min_size=1, max_size=40), st.lists(st.integers(1, 39), max_size=3))
+def test_nearest_converged_frame_by_brute_force(converged, cuts):
+    """The start of a fallback frame: the nearest converged frame of its own trial, the earlier
+    one on a tie, -1 where its trial has none; against a search over every pair of frames."""
+    from gojax.solver._solve import nearest_converged
+
+    ok = np.asarray(converged)
+    starts = tuple(sorted({0} | {c for c in cuts if c < ok.size}))
+    trial = np.searchsorted(np.asarray(starts), np.arange(ok.size), side="right")
+    want = []
+    for i in range(ok.size):
+        cands = [j for j in range(ok.size) if ok[j] and trial[j] == trial[i]]
+        want.append(min(cands, key=lambda j: (abs(j - i), j)) if cands else -1)
+    np.testing.assert_array_equal(nearest_converged(ok, starts), want)
+
+
+def test_the_fallback_starts_from_the_nearest_converged_frame():
+    """A fast method that converges on some frames only: the fallback re-solves the others from
+    their converged neighbours and reaches the same solution as KKT-Newton on every frame."""
+    model, trial, _ = gj.synthetic.walking_trial(joints="UHS", n_frames=40, noise_mm=2.0, sta_mm=10.0, seed=3)
+    ref = gj.solve(model, trial, KKT)
+    steps = np.asarray(gj.solve(model, trial).steps)
+    few = gj.RigidSQP(max_steps=int(np.median(steps)))  # about half the frames converge within it
+    fast = gj.solve(model, trial, gj.Solver(method=few, fallback=()))
+    res = np.asarray(fast.result)
+    assert 0 < np.sum(res == SUCCESS) < res.size, (steps, res)
+    sol = gj.solve(model, trial, gj.Solver(method=few))
+    assert bool(np.all(sol.converged)), sol.report()
+    np.testing.assert_array_equal(np.asarray(sol.used_fallback), res != SUCCESS)
+    # the same minimum from another start: equal to what a KKT residual of 1e-12 pins q to
+    np.testing.assert_allclose(np.asarray(sol.q), np.asarray(ref.q), atol=1e-8)
 
 
 def test_solve_inside_jit_equals_the_eager_call():

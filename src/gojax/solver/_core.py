@@ -27,7 +27,8 @@ __all__ = ["solve_arrays", "take_where", "is_staged"]
 
 
 def is_staged(model: Model, solver: Solver) -> bool:
-    """Whether :func:`solve_arrays` starts from the spherical first stage (without ``q_init``)."""
+    """Whether :func:`solve_arrays` starts from the spherical first stage (the frames that no
+    ``q_init`` starts)."""
     if solver.staged == "auto":
         return any(j.kind == "P" for j in model.joints)
     return solver.staged == "always"
@@ -89,8 +90,8 @@ def solve_arrays(
     stage), with ``solver.method`` and then, in turn, each of ``solver.fallback`` on the frames not yet
     converged (each under ``lax.cond``: it runs only when some frame needs it).
 
-    ``q_init`` (NaN rows: the marker-based guess) only starts the iterations, and replaces
-    the spherical first stage. The returned
+    ``q_init`` (NaN rows: the marker-based guess, moved by the spherical first stage for a
+    staged model) only starts the iterations of the frames it gives. The returned
     ``q`` is differentiable in the model's constants and the markers, by implicit
     differentiation of each frame's KKT conditions (:func:`implicit_solution`).
     """
@@ -105,9 +106,11 @@ def solve_arrays(
     moments = marker_moments(model, m, weights)
     q0, determined = initial_pose(model, moments)
     frame_ok = jnp.all(determined, axis=-1)
+    given = None  # the frames that q_init starts
     if q_init is not None:
         q_init = jax.lax.stop_gradient(q_init)
-        q0 = jnp.where(jnp.all(jnp.isfinite(q_init), axis=(-1, -2))[:, None, None], q_init, q0)
+        given = jnp.all(jnp.isfinite(q_init), axis=(-1, -2))
+        q0 = jnp.where(given[:, None, None], q_init, q0)
     # Frames whose pose cannot be determined are solved on a harmless stand-in and
     # reported as TOO_FEW_MARKERS, so that no NaN enters the batched solve.
     q_stand_in = q0[jnp.argmax(frame_ok)]
@@ -119,8 +122,16 @@ def solve_arrays(
     moments = jax.tree_util.tree_map(
         lambda a, b: jnp.where(frame_ok.reshape((F,) + (1,) * (a.ndim - 1)), a, b), moments, moments_stand_in
     )  # the moments of the markers solved (stand-ins included), computed once
-    if q_init is None and is_staged(model, solver):
-        q0 = _spherical_start(model, solver, q0, m, weights, moments)
+    if is_staged(model, solver):
+        if given is None:
+            q0 = _spherical_start(model, solver, q0, m, weights, moments)
+        else:  # the frames that q_init does not start, when there are any
+            q0 = jax.lax.cond(
+                jnp.all(given),
+                lambda q: q,
+                lambda q: jnp.where(given[:, None, None], q, _spherical_start(model, solver, q, m, weights, moments)),
+                q0,
+            )
     lam0 = jnp.zeros((F, model.n_constraints), dtype=q0.dtype)
 
     out = _run_method(model, solver, solver.method, q0, lam0, m, weights, moments)

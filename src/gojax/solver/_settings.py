@@ -128,14 +128,16 @@ class Solver(eqx.Module):
         method: the method run on every frame (default :class:`RigidSQP`).
         fallback: methods that re-solve, in turn, the frames that the previous ones did not
             converge on (default KKT-Newton, then the augmented Lagrangian; ``()``: none).
-            Outside ``jax.jit`` they are compiled and run only when some frame needs them.
+            Outside ``jax.jit`` they are compiled and run only when some frame needs them,
+            and start each frame from the solution of the nearest converged frame.
         constraint_tol: a frame converged when ``max |Phi| <=`` this (mixed units: m, m^2,
             unitless; see ``Model.constraint_names``).
         staged: "auto" (default): for a model with a parallel mechanism (P), every frame
             first takes a few steps of the same model with spherical knee and ankle
             (:attr:`spherical_start`), which bring the segments together about shared
             joint centres, and the final solve starts there, so that no frame lands on a
-            wrong assembly branch; "always" or "never". Skipped when ``q_init`` is given.
+            wrong assembly branch; "always" or "never". Skipped for the frames that
+            ``q_init`` starts.
         spherical_start: the :class:`RigidSQP` settings of that first stage: a start, not
             an answer, so a few loose steps (in the same compiled program as the final
             solve, sharing its marker moments and marker-based guess).

@@ -13,7 +13,9 @@
    cache (:func:`gojax.solver.run_program`: traced once per process, and with the
    persistent cache on, loaded by later processes instead of traced; :func:`warm_up`);
 4. the fast method on every frame and, outside ``jax.jit``, the fallback methods compiled
-   and run only on the frames that need them (inside ``jax.jit``, under ``lax.cond``);
+   and run only on the frames that need them, each started from the solution of the
+   nearest converged frame of its trial (inside ``jax.jit``, under ``lax.cond``, from the
+   frame's own start);
 5. a :class:`Solution` with per-frame result codes and its :class:`Timing`.
 
 The same function solves a list of trials (one model, or one per trial): the frames of
@@ -116,17 +118,19 @@ def _fallback_settings(solver: Solver) -> Solver:
     return dataclasses.replace(solver, method=solver.fallback[0], fallback=solver.fallback[1:])
 
 
-def _concrete(model: Model, solver: Solver, markers: np.ndarray, q_init, sharding, chunk: int) -> tuple[Solution, int]:
+def _concrete(
+    model: Model, solver: Solver, markers: np.ndarray, q_init, sharding, chunk: int, starts=(0,)
+) -> tuple[Solution, int]:
     """The solve of concrete (padded) arrays, ``chunk`` frames per call of one compiled
     program (``markers`` has a multiple of ``chunk`` frames), then the fallback methods on
-    the frames that need them. Returns the solution and the number of frames the fallback
-    re-solved."""
+    the frames that need them (``starts``: the first frame of each trial in ``markers``).
+    Returns the solution and the number of frames the fallback re-solved."""
     main = _main_settings(solver)
     parts = []
     for a in range(0, markers.shape[0], chunk):  # dispatched asynchronously, one after the other
         q = None if q_init is None else q_init[a : a + chunk]
         parts.append(_solve_chunk(model, main, markers[a : a + chunk], q, sharding))
-    return _fallback(model, solver, _join(parts, sharding is None), markers, q_init)
+    return _fallback(model, solver, _join(parts, sharding is None), markers, q_init, starts)
 
 
 def _join(parts: list[Solution], host: bool) -> Solution:
@@ -137,20 +141,47 @@ def _join(parts: list[Solution], host: bool) -> Solution:
     return parts[0] if len(parts) == 1 else jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *parts)
 
 
-def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init) -> tuple[Solution, int]:
+def nearest_converged(converged: np.ndarray, starts=(0,)) -> np.ndarray:
+    """For every frame, the index of the nearest converged frame of the same trial (the
+    earlier one on a tie; -1 where the trial has none). ``converged`` ``[F]`` bool; ``starts``:
+    the first frame of each trial laid end to end."""
+    F = converged.size
+    out = np.full(F, -1)
+    for a, b in zip(starts, list(starts[1:]) + [F]):
+        ok = np.asarray(converged[a:b], bool)
+        i = np.arange(b - a)
+        before = np.maximum.accumulate(np.where(ok, i, -1))  # the last converged at or before i
+        after = np.minimum.accumulate(np.where(ok, i, b - a)[::-1])[::-1]  # the first at or after
+        earlier = (before >= 0) & ((after >= b - a) | (i - before <= after - i))
+        out[a:b] = np.where(earlier, before + a, np.where(after < b - a, after + a, -1))
+    return out
+
+
+def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init, starts=(0,)) -> tuple[Solution, int]:
     """Re-solve the frames that ``sol`` did not converge on (and that have markers) with
-    ``solver.fallback``, :data:`FALLBACK_CHUNK` frames per call of one compiled program."""
+    ``solver.fallback``, :data:`FALLBACK_CHUNK` frames per call of one compiled program.
+
+    Each starts from the solution of the nearest converged frame of its trial (``starts``: the
+    first frame of each trial in ``markers``): where the fast method's Gauss-Newton steps do
+    not converge (large multipliers: their neglected curvature), the fallback's Newton steps
+    converge quadratically from there, while from the frame's own guess they can wander onto
+    another assembly of a parallel mechanism. A frame of a trial without a converged frame
+    starts from ``q_init`` or, without it, from its own guess."""
     res = np.asarray(sol.result)
     need = np.flatnonzero((res != SUCCESS) & (res != TOO_FEW_MARKERS))
     if need.size == 0 or not solver.fallback:
         return sol, 0
     # the frames that need it, padded to a multiple of the chunk by repeating one
     pad = np.concatenate([need, np.full(-need.size % FALLBACK_CHUNK, need[0])])
+    near = nearest_converged(res == SUCCESS, starts)[pad]
+    q_sol = np.asarray(sol.q)
+    q_own = np.full(q_sol[pad].shape, np.nan) if q_init is None else np.asarray(q_init)[pad]
+    q_start = np.where((near >= 0)[:, None, None], q_sol[np.maximum(near, 0)], q_own)
     rest = _fallback_settings(solver)
     parts = []
     for a in range(0, pad.size, FALLBACK_CHUNK):
-        rows = pad[a : a + FALLBACK_CHUNK]
-        parts.append(_solve_chunk(model, rest, markers[rows], None if q_init is None else q_init[rows], None))
+        rows = slice(a, a + FALLBACK_CHUNK)
+        parts.append(_solve_chunk(model, rest, markers[pad[rows]], q_start[rows], None))
     host = isinstance(sol.q, np.ndarray)
     slow = _join(parts, host)
     k, idx = need.size, need if host else jnp.asarray(need)
@@ -201,7 +232,7 @@ def solve(
             missing), or a list of these.
         solver: a :class:`~gojax.Solver` (default ``gj.Solver()``).
         q_init: optional ``[F, S, 12]`` initial guess (frames with NaN use the marker-based
-            guess; it replaces the spherical first stage). One trial only.
+            guess; it replaces the spherical first stage of the frames it gives). One trial only.
         devices: with a list of trials, the devices to shard the frames over (default:
             :func:`jax.devices`).
 
@@ -276,12 +307,13 @@ def _solve_marker_arrays(model_list, markers: list, solver: Solver, devices, q_i
         q0 = q_inits[members[0]]
         if q0 is not None:
             q0 = jnp.concatenate([q0, jnp.full((n - total,) + q0.shape[1:], jnp.nan)])
-        sol, n_fallback = _concrete(solve_model, solver, m_all, q0, sharding, chunk)
+        starts = tuple(int(b) for b in np.cumsum([0] + counts[:-1]))
+        sol, n_fallback = _concrete(solve_model, solver, m_all, q0, sharding, chunk, starts)
         jax.block_until_ready(sol.q)
         timing = Timing(
             seconds=time.perf_counter() - t0,
             compile_seconds=getattr(_compile_clock, "seconds", 0.0),
-            staged=is_staged(model, solver) and q0 is None,
+            staged=is_staged(model, solver) and (q0 is None or not bool(np.all(np.isfinite(q0)))),
             fallback_frames=n_fallback,
         )
         bounds = np.cumsum([0] + counts)
@@ -312,7 +344,8 @@ def warm_up(model: Model, solver: Solver | None = None, *, fallback: bool = True
     for name, (settings, frames) in chunks.items():
         t0 = time.perf_counter()
         missing = np.full((frames, model.n_markers, 3), np.nan)
-        jax.block_until_ready(_solve_chunk(model, settings, missing, None, None).q)
+        q_init = np.full((frames, model.n_segments, 12), np.nan) if name == "fallback" else None
+        jax.block_until_ready(_solve_chunk(model, settings, missing, q_init, None).q)
         seconds[name] = time.perf_counter() - t0
     return seconds
 
