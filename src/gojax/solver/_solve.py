@@ -166,14 +166,34 @@ def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init,
     not converge (large multipliers: their neglected curvature), the fallback's Newton steps
     converge quadratically from there, while from the frame's own guess they can wander onto
     another assembly of a parallel mechanism. A frame of a trial without a converged frame
-    starts from ``q_init`` or, without it, from its own guess."""
+    starts from ``q_init`` or, without it, from its own guess. The frames still unconverged go
+    again, in rounds, while the nearest converged frame of some of them is a nearer one than
+    they started from (a run of hard frames is solved from its ends inwards). Returns the
+    solution and the number of frames the fallback re-solved."""
     res = np.asarray(sol.result)
     need = np.flatnonzero((res != SUCCESS) & (res != TOO_FEW_MARKERS))
     if need.size == 0 or not solver.fallback:
         return sol, 0
+    used = np.zeros(res.size, bool)
+    tried = np.full(res.size, -2)  # the frame each one last started from (-1: its own guess)
+    while need.size:
+        near = nearest_converged(res == SUCCESS, starts)[need]
+        need, near = need[near != tried[need]], near[near != tried[need]]
+        if need.size == 0:
+            break
+        tried[need], used[need] = near, True
+        sol = _fallback_round(model, solver, sol, markers, q_init, need, near)
+        res = np.asarray(sol.result)
+        need = need[res[need] != SUCCESS]
+    return sol, int(used.sum())
+
+
+def _fallback_round(model, solver: Solver, sol: Solution, markers, q_init, need, near) -> Solution:
+    """The fallback methods on the frames ``need``, each started from the solution of frame
+    ``near`` (-1: from ``q_init``, or its own guess), merged into ``sol``."""
     # the frames that need it, padded to a multiple of the chunk by repeating one
-    pad = np.concatenate([need, np.full(-need.size % FALLBACK_CHUNK, need[0])])
-    near = nearest_converged(res == SUCCESS, starts)[pad]
+    extra = -need.size % FALLBACK_CHUNK
+    pad, near = np.concatenate([need, np.full(extra, need[0])]), np.concatenate([near, np.full(extra, near[0])])
     q_sol = np.asarray(sol.q)
     q_own = np.full(q_sol[pad].shape, np.nan) if q_init is None else np.asarray(q_init)[pad]
     q_start = np.where((near >= 0)[:, None, None], q_sol[np.maximum(near, 0)], q_own)
@@ -193,7 +213,7 @@ def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init,
             return a
         return a.at[idx].set(b[:k])
 
-    merged = Solution(
+    return Solution(
         q=put(sol.q, slow.q),
         converged=put(sol.converged, slow.converged),
         result=put(sol.result, slow.result),
@@ -203,7 +223,6 @@ def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init,
         multipliers=put(sol.multipliers, slow.multipliers),
         used_fallback=put(sol.used_fallback, np.ones(k, bool) if host else jnp.ones(k, bool)),
     )
-    return merged, int(k)
 
 
 def _cut(sol: Solution, a: int, b: int, order: np.ndarray | None) -> Solution:
