@@ -66,16 +66,19 @@ def _scaled(trial, factor, pelvis):
     return dataclasses.replace(trial, markers=c + factor * (trial.markers - c))
 
 
-def _assert_no_silent_wrong_frame(name, damaged_fit, damaged_angles, sol, reference_angles):
+def _assert_no_silent_wrong_frame(name, damaged_fit, damaged_angles, sol, reference_angles, damage_changes_angles=True):
     """The acceptance: no frame that differs by more than 5 deg from the undamaged run is
-    called converged without a warning."""
+    called converged without a warning (and, unless ``damage_changes_angles`` is False, some
+    frame does differ: else the damage shows nothing)."""
     res = np.asarray(damaged_fit.result)
     d = np.abs(damaged_angles - reference_angles)
     diff = np.where(np.isfinite(d).any(1), np.nanmax(np.where(np.isfinite(d), d, -1.0), axis=1), 0.0)
     wrong = np.flatnonzero(diff > 5.0)
     silent = [f for f in wrong if res[f] == SUCCESS]
     assert not silent, (name, silent, diff[silent], damaged_fit.warning())
-    assert wrong.size, f"{name}: the damage did not change the angles, the test shows nothing"
+    assert wrong.size or not damage_changes_angles, (
+        f"{name}: the damage did not change the angles, the test shows nothing"
+    )
     # the flagged frames are the converged ones: the solution said converged, the check did not
     assert np.all(res[np.asarray(sol.result) == SUCCESS] == IMPLAUSIBLE) or not damaged_fit.trial_implausible
 
@@ -159,11 +162,16 @@ def test_a_marker_swapped_in_a_few_frames_flags_those_frames():
     a[frames], b[frames] = b[frames].copy(), a[frames].copy()
     c, tr, sol, fit, ang = _solve(static, _replace(walk, R__Thigh__Upper=a, R__Thigh__Rear=b))
     assert not fit.trial_implausible
-    # the swap turns the thigh over: those frames do not converge (the solver says so) or are flagged
+    # those frames do not converge (the solver says so) or are flagged
     assert np.all(fit.result[frames] != SUCCESS), fit.result[frames]
     assert fit.n_implausible <= 2 * frames.size  # the frames, not the trial
     assert np.all(fit.result[np.setdiff1d(np.arange(fit.result.size), frames)] == SUCCESS)
-    _assert_no_silent_wrong_frame("swap in 4 frames", fit, ang, sol, ref)
+    # the marker-based guess turns the thigh over in those frames; the fallback starts them from
+    # their converged neighbours and keeps the thigh on its side (from their own guess, at b2e02a5,
+    # the angles were 167-176 deg off): flagged, and not wrong either
+    solved = frames[np.asarray(sol.result)[frames] == SUCCESS]
+    assert np.nanmax(np.abs(ang[solved] - ref[solved])) <= 1.0, np.abs(ang[frames] - ref[frames]).max(1)
+    _assert_no_silent_wrong_frame("swap in 4 frames", fit, ang, sol, ref, damage_changes_angles=False)
 
 
 # ---------------------------------------------------------------- damaged files, command line
