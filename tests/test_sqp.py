@@ -184,6 +184,48 @@ def test_nearest_converged_frame_by_brute_force(converged, cuts):
     np.testing.assert_array_equal(nearest_converged(ok, starts), want)
 
 
+def test_a_run_of_hard_frames_is_solved_from_its_ends_inwards(monkeypatch):
+    """The fallback's rounds, with a stand-in method that converges a frame only when it starts
+    from an adjacent frame's solution: a run of 5 unconverged frames is solved in 3 rounds, from
+    both ends inwards, each frame once per start; a trial without a converged frame is tried
+    once, from its own guess, and stays unconverged; no start crosses into the other trial."""
+    from gojax.solver import _solve
+
+    F = 12
+    res = np.full(F, SUCCESS)
+    res[2:7] = NOT_CONVERGED  # a run of 5 in the first trial (frames 0-8)
+    res[9:] = NOT_CONVERGED  # the second trial (frames 9-11): none converged
+    sol = gj.Solution(
+        q=np.arange(F, dtype=float)[:, None, None] * np.ones((F, 1, 12)),  # frame k's q is k
+        converged=res == SUCCESS,
+        result=res.astype(np.int32),
+        steps=np.zeros(F, np.int32),
+        constraint_residual=np.zeros(F),
+        marker_residual=np.zeros((F, 1)),
+        multipliers=np.zeros((F, 1)),
+        used_fallback=np.zeros(F, bool),
+    )
+    rounds = []
+
+    def stand_in(model, solver, sol, markers, q_init, need, near):
+        rounds.append(sorted(zip(need.tolist(), near.tolist())))
+        ok = (near >= 0) & (np.abs(need - near) == 1)
+        result = np.asarray(sol.result).copy()
+        result[need[ok]] = SUCCESS
+        return dataclasses.replace(sol, result=result, converged=result == SUCCESS)
+
+    monkeypatch.setattr(_solve, "_fallback_round", stand_in)
+    out, n = _solve._fallback(None, gj.Solver(), sol, None, None, starts=(0, 9))
+    assert rounds == [
+        [(2, 1), (3, 1), (4, 1), (5, 7), (6, 7), (9, -1), (10, -1), (11, -1)],
+        [(3, 2), (4, 2), (5, 6)],  # 4: two frames away on both sides now, the earlier on a tie
+        [(4, 3)],
+    ]
+    np.testing.assert_array_equal(np.asarray(out.result)[:9], SUCCESS)
+    np.testing.assert_array_equal(np.asarray(out.result)[9:], NOT_CONVERGED)
+    assert n == 8
+
+
 def test_the_fallback_starts_from_the_nearest_converged_frame():
     """A fast method that converges on some frames only: the fallback re-solves the others from
     their converged neighbours and reaches the same solution as KKT-Newton on every frame."""
