@@ -13,6 +13,7 @@ LAYERS = [
     "_errors",
     "_cache",
     "_config",
+    "_drawing",
     "geometry",
     "model",
     "solver",

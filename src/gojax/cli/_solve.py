@@ -67,12 +67,13 @@ def _normative(args):
         raise CommandLineError(f"--normative {args.normative}: {e}") from None
 
 
-def _write_outputs(folder, args, model, trial, sol, kin, summary, title, normative=None):
-    """The result files of one trial and model, and with ``--report`` (or ``--normative``) its gait report."""
+def _write_outputs(folder, args, model, trial, sol, kin, summary, title, normative=None, plot=True):
+    """The result files of one trial and model (the angles figure with ``plot``), and with
+    ``--report`` (or ``--normative``) its gait report."""
     from ..data import write_trial_outputs
     from ..view import write_scene
 
-    write_trial_outputs(folder, model, trial, sol, kin, summary, plot=not args.no_plot)
+    write_trial_outputs(folder, model, trial, sol, kin, summary, plot=plot)
     write_scene(folder, model, trial, sol, summary=summary)  # scene.npz, for `gojax view`
     if getattr(args, "report", False) or getattr(args, "normative", None):
         from ..study import write_gait_report
@@ -133,8 +134,22 @@ def _limbs_of_static(args, static, markerset) -> tuple[str, dict]:
 
 
 def _solve_batch(args) -> int:
+    from .._drawing import FigureWorker
+
+    # the angles figures are drawn by another process, on another core, started before JAX is
+    # imported: its matplotlib import and its drawing overlap this one's work (drawn here if it
+    # cannot start)
+    figures = None if args.no_plot else FigureWorker()
+    try:
+        return _solve_all(args, figures)
+    finally:
+        if figures is not None:
+            figures.close()  # after an error: every figure sent is finished before the command ends
+
+
+def _solve_all(args, figures) -> int:
     from .._config import version
-    from ..data import mask_unconverged, summarise
+    from ..data import angles_figure, mask_unconverged, summarise
     from ..kinematics import joint_kinematics
     from ..model import JOINT_MODELS, parse_joint_model
     from ..solver import IMPLAUSIBLE
@@ -266,7 +281,12 @@ def _solve_batch(args) -> int:
                 if getattr(args, "compare_vendor", False):
                     summary["vendor_comparison"], vendor = vendor_comparison(p, cal.side, kin)
                 d = destination(folder, m)
-                write_in_place(d, _write_outputs, args, model, tr, sol, kin, summary, f"{p.name}: {m}", normative)
+                here = figures is None and not args.no_plot  # without the worker process: drawn here
+                write_in_place(
+                    d, _write_outputs, args, model, tr, sol, kin, summary, f"{p.name}: {m}", normative, plot=here
+                )
+                if figures is not None:  # drawn by the worker into the results, while the command goes on
+                    figures.draw(d / "angles.png", *angles_figure(model, tr, sol, kin))
                 if getattr(args, "compare_vendor", False) and not args.no_plot:
                     write_vendor_figure(
                         d, tr.time, kin, vendor, summary["vendor_comparison"], f"{p.name} {m}", cal.side
@@ -280,6 +300,12 @@ def _solve_batch(args) -> int:
             except OSError as e:  # writing the results
                 failed(f"{p.name} {m}", f"cannot write the results: {e}", folder, [m])
             bar.step(f"{p.name} {m}")
+    if figures is not None:
+        bar.show("figures")
+        for path, msg in figures.close().items():
+            failures.append((path, f"cannot draw the angles figure: {msg}"))
+            incomplete += 1
+            failed_runs += 1
     bar.close()
     if rows:
         print(

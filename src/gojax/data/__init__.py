@@ -25,7 +25,7 @@ header cannot be read or unknown length units are errors, not warnings.
 from .._errors import TrialFileError
 from ._axes import AxesGuess, detect_axes, to_standard_frame
 from ._events import detect_heel_strikes
-from ._figures import SIDE_COLOURS, plot_bilateral_angles
+from ._figures import SIDE_COLOURS, FigureWorker, plot_bilateral_angles
 from ._files import FORCE_EXTENSIONS, TRIAL_EXTENSIONS
 from ._forces import COP_MIN_FORCE_N, ForcePlate, load_force_plates
 from ._load import load_trial
@@ -36,6 +36,7 @@ from ._outputs import (
     BILATERAL_DISPLACEMENT_COLUMNS,
     DISPLACEMENT_COLUMNS,
     OUTCOME_KEYS,
+    angles_figure,
     mask_unconverged,
     plot_angles,
     summarise,
@@ -58,6 +59,7 @@ __all__ = [
     "OUTCOME_KEYS",
     "TRIAL_EXTENSIONS",
     "AxesGuess",
+    "FigureWorker",
     "ForcePlate",
     "SubjectMeasurements",
     "Trial",
@@ -67,6 +69,7 @@ __all__ = [
     "length_scale",
     "load_force_plates",
     "load_trial",
+    "angles_figure",
     "mask_unconverged",
     "plot_angles",
     "read_measurements",

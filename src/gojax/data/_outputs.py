@@ -62,10 +62,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .._drawing import frame_ranges
 from ..kinematics import PELVIS_ANGLE_NAMES, joint_kinematics
 from ..model import is_bilateral, limb_indices, segment_marker_rms
 from ..solver import IMPLAUSIBLE, NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS
-from ._figures import _ranges, plot_angles, plot_bilateral_angles
+from ._figures import angle_panels, plot_angles, plot_bilateral_angles
 
 #: Result codes whose frames have a solution (kept in the files): converged, and converged with an
 #: implausible fit (:func:`gojax.check_fit`; flagged, not hidden).
@@ -77,6 +78,7 @@ __all__ = [
     "BILATERAL_DISPLACEMENT_COLUMNS",
     "DISPLACEMENT_COLUMNS",
     "OUTCOME_KEYS",
+    "angles_figure",
     "mask_unconverged",
     "plot_angles",
     "plot_bilateral_angles",
@@ -258,7 +260,7 @@ def summarise(
             outcomes[OUTCOME_KEYS.get(code, str(code))] = {
                 "code": int(code),
                 "count": int(fr.size),
-                "frames": _ranges(fr) if code != SUCCESS else None,
+                "frames": frame_ranges(fr) if code != SUCCESS else None,
                 "meaning": meaning,
             }
     time = np.asarray(trial.time if hasattr(trial, "time") else np.arange(F), float)
@@ -301,7 +303,7 @@ def summarise(
             "frames_with_missing_markers": gaps["frames_with_missing_markers"],
             "missing_frames_per_marker": gaps["missing_frames"],
             "longest_gap_frames": gaps["longest_gap_frames"],
-            "segments_with_too_few_markers": {k: _ranges(v) for k, v in gaps["segment_short_frames"].items()},
+            "segments_with_too_few_markers": {k: frame_ranges(v) for k, v in gaps["segment_short_frames"].items()},
         }
     if calibration is not None:
         out["calibration"] = calibration.info()
@@ -321,6 +323,27 @@ def summarise(
     if extra:
         out.update(extra)
     return out
+
+
+def _figure_titles(model, trial) -> dict:
+    limb = "both limbs" if is_bilateral(model) else f"{model.side} limb"
+    return {
+        "title": f"{getattr(trial, 'name', '')}: {model.joint_model} model, {limb}",
+        "label": f"gojax {model.joint_model}",
+    }
+
+
+def angles_figure(model, trial, sol, kin=None) -> tuple:
+    """``(time, rows, curves, title, size)``: what the ``angles.png`` of
+    :func:`write_trial_outputs` draws, for a :class:`~gojax.data.FigureWorker` (``draw(path, *this)``);
+    ``sol`` and ``kin`` as for :func:`write_trial_outputs`."""
+    sol = mask_unconverged(sol)
+    if kin is None:
+        kin = joint_kinematics(model, sol.q)
+    ok = np.isin(np.asarray(sol.result), SOLVED_CODES)
+    both = is_bilateral(model)
+    angles, _ = _tables(kin, ok, both)
+    return (np.asarray(trial.time, float), *angle_panels(angles, both, **_figure_titles(model, trial)))
 
 
 def write_trial_outputs(
@@ -377,13 +400,8 @@ def write_trial_outputs(
         out / "kinematics.mot", time, mot, name=f"gojax {model.joint_model} {getattr(trial, 'name', '')}"
     )
     if plot:
-        limb = "both limbs" if both else f"{model.side} limb"
         paths["angles.png"] = (plot_bilateral_angles if both else plot_angles)(
-            out / "angles.png",
-            time,
-            angles,
-            title=f"{getattr(trial, 'name', '')}: {model.joint_model} model, {limb}",
-            label=f"gojax {model.joint_model}",
+            out / "angles.png", time, angles, **_figure_titles(model, trial)
         )
     if summary is not None:
         (out / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
