@@ -151,11 +151,8 @@ class FigureWorker:
                 self._proc.stdin.flush()
                 self._sent.append(job)
                 return
-            except OSError:  # the process died: this one draws from here on, the figures sent too
-                self._stop()
-                sent, self._sent = self._sent, []
-                for j in sent:
-                    self._draw_here(j)
+            except OSError:  # the process died: this one draws from here on (the figures it left too)
+                self._collect(self._stop())
         self._draw_here(job)
 
     def _draw_here(self, job) -> None:
@@ -184,15 +181,19 @@ class FigureWorker:
         proc.stdout.close()
         return answered
 
-    def close(self) -> dict:
-        """Wait for every figure; ``{path: message}`` of those that could not be drawn."""
-        answered = self._stop()
+    def _collect(self, answered: dict) -> None:
+        """The figures sent, after the process's ``answered``: its errors kept, those it did not
+        answer (it ended before them) drawn here."""
         for job in self._sent:
-            if job[0] not in answered:  # the process ended before it: drawn here
+            if job[0] not in answered:
                 self._draw_here(job)
             elif answered[job[0]] is not None:
                 self._failed[job[0]] = answered[job[0]]
         self._sent = []
+
+    def close(self) -> dict:
+        """Wait for every figure; ``{path: message}`` of those that could not be drawn."""
+        self._collect(self._stop())
         return dict(self._failed)
 
 

@@ -125,9 +125,9 @@ def solve_arrays(
     if is_staged(model, solver):
         if given is None:
             q0 = _spherical_start(model, solver, q0, m, weights, moments)
-        else:  # the frames that q_init does not start, when there are any
+        else:  # the frames with markers that q_init does not start, when there are any
             q0 = jax.lax.cond(
-                jnp.all(given),
+                jnp.all(given | ~frame_ok),
                 lambda q: q,
                 lambda q: jnp.where(given[:, None, None], q, _spherical_start(model, solver, q, m, weights, moments)),
                 q0,

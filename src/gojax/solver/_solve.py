@@ -178,7 +178,8 @@ def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init,
     tried = np.full(res.size, -2)  # the frame each one last started from (-1: its own guess)
     while need.size:
         near = nearest_converged(res == SUCCESS, starts)[need]
-        need, near = need[near != tried[need]], near[near != tried[need]]
+        fresh = near != tried[need]  # a start not tried yet
+        need, near = need[fresh], near[fresh]
         if need.size == 0:
             break
         tried[need], used[need] = near, True
@@ -332,7 +333,7 @@ def _solve_marker_arrays(model_list, markers: list, solver: Solver, devices, q_i
         timing = Timing(
             seconds=time.perf_counter() - t0,
             compile_seconds=getattr(_compile_clock, "seconds", 0.0),
-            staged=is_staged(model, solver) and (q0 is None or not bool(np.all(np.isfinite(q0)))),
+            staged=is_staged(model, solver) and (q0 is None or not bool(np.all(np.isfinite(q_inits[members[0]])))),
             fallback_frames=n_fallback,
         )
         bounds = np.cumsum([0] + counts)
