@@ -31,6 +31,61 @@ def test_the_worker_draws_the_same_figure_as_this_process(tmp_path):
     assert (tmp_path / "worker.png").read_bytes() == here.read_bytes()  # the same pixels and metadata
 
 
+def _variants():
+    """Figures that differ in every way the panels' reuse could leak: lengths, limits, runs not
+    solved (and none), a locked angle, one limb and both, with and without a title."""
+    t, a = _angles(120, seed=1)
+    t2, b = _angles(75, seed=2)
+    b = {k: 5 * v - 40 for k, v in b.items()}  # other y limits
+    for side in ("right", "left"):  # locked: drawn flat on a 4 deg range
+        b[f"{side}_knee_AA"] = np.full(75, 3.2) + 1e-3 * np.sin(np.arange(75))
+    a2 = dict(a)
+    a2["right_hip_FE"] = np.full(120, np.nan)  # a whole curve unsolved
+    one = {k[len("right_") :]: v for k, v in b.items() if k.startswith("right_")}
+    return [
+        (t, angle_panels(a, True, "first: PPS", "gojax PPS")),
+        (t2, angle_panels(b, True, "second: SSS", "gojax SSS")),
+        (t, angle_panels(a2, True, "", "gojax")),
+        (t2, angle_panels(one, False, "one limb", "gojax")),
+        (t, angle_panels(a, True, "first: PPS", "gojax PPS")),  # the first again, after the others
+        (t2, angle_panels(one, False, "", "gojax")),
+    ]
+
+
+def test_panels_drawn_again_give_the_figure_drawn_on_new_panels(tmp_path):
+    """`plot_panels` draws every figure of a layout on the same panels; each must be the figure that
+    panels built for it alone give, byte for byte."""
+    pytest.importorskip("matplotlib")
+    from gojax import _drawing
+
+    variants = _variants()
+    again = []
+    _drawing._TEMPLATES.clear()
+    for k, (t, panels) in enumerate(variants):  # one after the other, on the panels kept
+        again.append(_drawing.plot_panels(tmp_path / f"again{k}.png", t, *panels).read_bytes())
+    assert len(_drawing._TEMPLATES) == 4  # both limbs and one, with and without a title: reused
+    for k, (t, panels) in enumerate(variants):
+        _drawing._TEMPLATES.clear()  # new panels for this figure alone
+        new = _drawing.plot_panels(tmp_path / f"new{k}.png", t, *panels).read_bytes()
+        assert again[k] == new, f"figure {k} differs when drawn on panels drawn before"
+    assert len({again[0], again[1], again[2]}) == 3  # the figures do differ (the check can fail)
+
+
+def test_the_worker_prepares_panels_and_draws_the_same_figures(tmp_path):
+    pytest.importorskip("matplotlib")
+    from gojax import _drawing
+
+    variants = _variants()
+    worker = FigureWorker(prepare=[(*_drawing.ANGLE_LAYOUTS[True], True)])
+    for k, (t, panels) in enumerate(variants):
+        worker.draw(tmp_path / f"worker{k}.png", t, *panels)
+    assert worker.close() == {}
+    for k, (t, panels) in enumerate(variants):
+        _drawing._TEMPLATES.clear()
+        here = _drawing.plot_panels(tmp_path / f"here{k}.png", t, *panels)
+        assert (tmp_path / f"worker{k}.png").read_bytes() == here.read_bytes(), k
+
+
 def test_a_figure_that_cannot_be_drawn_is_said(tmp_path):
     t, angles = _angles()
     worker = FigureWorker()

@@ -3,9 +3,10 @@
 :class:`FigureWorker` runs this file as a script in a second process, which draws the figures of a
 command on another core while the command goes on (``gojax solve`` starts it before it imports JAX).
 
-As a script it reads pickled jobs ``(path, time, rows, curves, title, size)`` from its standard
-input until it closes, draws each with :func:`plot_panels`, and answers each on its standard
-output with a pickled ``(path, None)`` or ``(path, message)``.
+As a script it reads pickled messages from its standard input until it closes: ``("draw", (path,
+time, rows, curves, title, size))``, drawn with :func:`plot_panels` and answered on its standard
+output with a pickled ``(path, None)`` or ``(path, message)``, and ``("prepare", (rows, size,
+titled))``, the panels of figures to come, built and drawn once (no answer).
 """
 
 from __future__ import annotations
@@ -13,11 +14,12 @@ from __future__ import annotations
 import pickle
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FigureWorker", "plot_panels", "frame_ranges"]
+__all__ = ["FigureWorker", "plot_panels", "frame_ranges", "ANGLE_LAYOUTS"]
 
 
 def frame_ranges(frames) -> list:
@@ -54,65 +56,117 @@ def _missing_spans(t, missing) -> list:
     return spans
 
 
+#: The rows and the size (inches) of the angles figure of one limb (False) and of both limbs (True).
+ANGLE_LAYOUTS = {False: (("hip", "knee", "ankle"), (13, 9)), True: (("pelvis", "hip", "knee", "ankle"), (13, 11.5))}
+
+
+class _Panels:
+    """A figure of ``rows`` x (FE, AA, IER) panels with what does not depend on the data (margins,
+    panel titles, axis labels, grids), drawn again and again: :meth:`draw` adds a trial's curves,
+    saves the figure and takes them away. Building the panels and their ticks is half the time of
+    a figure drawn from nothing (measured with matplotlib 3.10); the figure drawn is the same,
+    pixel for pixel (``tests/test_figures.py``)."""
+
+    def __init__(self, rows, size, titled: bool):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        self.rows = tuple(rows)
+        fig = self.figure = Figure(figsize=size)
+        FigureCanvasAgg(fig)
+        # fixed margins: constrained_layout draws the figure several times over
+        top = (0.93 if titled else 0.96) if len(rows) == 3 else (0.94 if titled else 0.965)
+        fig.subplots_adjust(
+            left=0.055, right=0.99, bottom=0.06 if len(rows) == 3 else 0.05, top=top, wspace=0.2, hspace=0.22
+        )
+        self.axes = fig.subplots(len(rows), 3, sharex=True)
+        for r, j in enumerate(rows):
+            for c in range(3):
+                ax = self.axes[r, c]
+                ax.ticklabel_format(axis="y", useOffset=False)
+                ax.set_title(f"{j} {_PANEL_NAMES[j][c]}", fontsize=9, y=1.0)  # y: no search for a free place
+                ax.set_ylabel("angle (deg)")
+                ax.grid(alpha=0.3)
+                if r == len(rows) - 1:
+                    ax.set_xlabel("time (s)")
+
+    def warm(self) -> None:
+        """Draw the empty panels once (matplotlib's font and tick caches), before a first figure."""
+        self.figure.canvas.draw()
+
+    def draw(self, path, time, curves, title: str) -> Path:
+        """Save the panels with ``curves`` (see :func:`plot_panels`) into ``path``; the panels are
+        left as they were built, whatever happens."""
+        from matplotlib.collections import PolyCollection
+
+        added = []
+        t = np.asarray(time, float)
+        try:
+            for r, j in enumerate(self.rows):
+                for c, a in enumerate(("FE", "AA", "IER")):
+                    ax = self.axes[r, c]
+                    ys = []
+                    for label, colour, angles in curves:
+                        y = np.asarray(angles[f"{j}_{a}"], float)
+                        # snap=False: a flat line is not rounded to whole pixels, where rounding noise would make it jump
+                        added += ax.plot(t, y, lw=1.5, label=label, snap=False, **({"color": colour} if colour else {}))
+                        ys.append(y)
+                    y = np.concatenate(ys)
+                    finite = np.logical_and.reduce([np.isfinite(v) for v in ys])
+                    if finite.any() and not finite.all():  # one artist per panel for every unsolved run
+                        bands = [[(x0, 0.0), (x0, 1.0), (x1, 1.0), (x1, 0.0)] for x0, x1 in _missing_spans(t, ~finite)]
+                        added.append(
+                            ax.add_collection(
+                                PolyCollection(
+                                    bands,
+                                    transform=ax.get_xaxis_transform(),
+                                    facecolors="0.85",
+                                    edgecolors="none",
+                                    label="not solved",
+                                ),
+                                autolim=False,
+                            )
+                        )
+                    fin = y[np.isfinite(y)]
+                    if fin.size and np.ptp(fin) < 2.0:  # a locked angle: show it flat, not its rounding noise
+                        mid = 0.5 * (fin.max() + fin.min())
+                        ax.set_ylim(mid - 2.0, mid + 2.0)
+                    if r == 0 and c == 0:
+                        added.append(ax.legend(fontsize=8, loc="best"))
+            if t.size > 1:  # the whole trial, unsolved ends included (the bands do not widen the limits)
+                lo, hi = float(np.min(t)), float(np.max(t))
+                self.axes[0, 0].set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+            if title:
+                added.append(self.figure.suptitle(title))
+            # 1300 x 900 pixels (one limb); zlib level 3: a third less time than its default 6, 6 % larger
+            self.figure.savefig(path, dpi=100, pil_kwargs={"compress_level": 3})
+        finally:
+            for artist in added:
+                artist.remove()
+            for ax in self.axes.flat:  # limits from the next curves again, as on new panels
+                ax.relim()
+                ax.set_autoscale_on(True)
+        return Path(path)
+
+
+_TEMPLATES: dict[tuple, _Panels] = {}
+_TEMPLATES_LOCK = threading.Lock()
+
+
+def _panels(rows, size, titled: bool) -> _Panels:
+    key = (tuple(rows), tuple(size), bool(titled))
+    if key not in _TEMPLATES:
+        _TEMPLATES[key] = _Panels(*key)
+    return _TEMPLATES[key]
+
+
 def plot_panels(path, time, rows, curves, title: str, size) -> Path:
     """Panels of ``rows`` (joints, or "pelvis") x (FE, AA, IER): one line per curve ``(label,
     colour or None for matplotlib's first, {"hip_FE": [F] deg, ...})``, grey bands where a curve
-    is NaN; see :func:`plot_angles`."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.collections import PolyCollection
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=size)
-    FigureCanvasAgg(fig)
-    # fixed margins: constrained_layout draws the figure several times over
-    top = (0.93 if title else 0.96) if len(rows) == 3 else (0.94 if title else 0.965)
-    fig.subplots_adjust(
-        left=0.055, right=0.99, bottom=0.06 if len(rows) == 3 else 0.05, top=top, wspace=0.2, hspace=0.22
-    )
-    axes = fig.subplots(len(rows), 3, sharex=True)
-    t = np.asarray(time, float)
-    for r, j in enumerate(rows):
-        for c, a in enumerate(("FE", "AA", "IER")):
-            ax = axes[r, c]
-            ys = []
-            for label, colour, angles in curves:
-                y = np.asarray(angles[f"{j}_{a}"], float)
-                # snap=False: a flat line is not rounded to whole pixels, where rounding noise would make it jump
-                ax.plot(t, y, lw=1.5, label=label, snap=False, **({"color": colour} if colour else {}))
-                ys.append(y)
-            y = np.concatenate(ys)
-            finite = np.logical_and.reduce([np.isfinite(v) for v in ys])
-            if finite.any() and not finite.all():  # one artist per panel for every unsolved run
-                bands = [[(x0, 0.0), (x0, 1.0), (x1, 1.0), (x1, 0.0)] for x0, x1 in _missing_spans(t, ~finite)]
-                ax.add_collection(
-                    PolyCollection(
-                        bands,
-                        transform=ax.get_xaxis_transform(),
-                        facecolors="0.85",
-                        edgecolors="none",
-                        label="not solved",
-                    ),
-                    autolim=False,
-                )
-            ax.ticklabel_format(axis="y", useOffset=False)
-            fin = y[np.isfinite(y)]
-            if fin.size and np.ptp(fin) < 2.0:  # a locked angle: show it flat, not its rounding noise
-                mid = 0.5 * (fin.max() + fin.min())
-                ax.set_ylim(mid - 2.0, mid + 2.0)
-            ax.set_title(f"{j} {_PANEL_NAMES[j][c]}", fontsize=9, y=1.0)  # y: no search for a free place
-            ax.set_ylabel("angle (deg)")
-            ax.grid(alpha=0.3)
-            if r == len(rows) - 1:
-                ax.set_xlabel("time (s)")
-            if r == 0 and c == 0:
-                ax.legend(fontsize=8, loc="best")
-    if t.size > 1:  # the whole trial, unsolved ends included (the bands do not widen the limits)
-        lo, hi = float(np.min(t)), float(np.max(t))
-        axes[0, 0].set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
-    if title:
-        fig.suptitle(title)
-    fig.savefig(path, dpi=100)  # 1300 x 900 pixels (one limb)
-    return Path(path)
+    is NaN; see :func:`plot_angles`. The panels of a layout are built once per process and drawn
+    again for every figure of that layout (one figure at a time)."""
+    with _TEMPLATES_LOCK:
+        return _panels(rows, size, bool(title)).draw(path, time, curves, title)
 
 
 class FigureWorker:
@@ -124,7 +178,9 @@ class FigureWorker:
     process cannot be started (or dies), the figures are drawn in this process instead, so a
     figure is never lost without a message."""
 
-    def __init__(self):
+    def __init__(self, prepare=()):
+        """``prepare``: ``(rows, size, titled)`` of the figures to come, whose panels the process
+        builds and draws once as soon as it has started, before the first figure is sent."""
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-I", str(Path(__file__).resolve())],
@@ -136,6 +192,26 @@ class FigureWorker:
             self._proc = None
         self._sent = []
         self._failed = {}
+        for rows, size, titled in prepare:
+            self._send(("prepare", (tuple(rows), tuple(size), bool(titled))))
+
+    @classmethod
+    def for_angles(cls, bilateral: bool) -> FigureWorker:
+        """A worker for titled angles figures of both limbs (``bilateral``) or of one, their panels
+        prepared (those of ``gojax solve``)."""
+        return cls(prepare=[(*ANGLE_LAYOUTS[bool(bilateral)], True)])
+
+    def _send(self, message) -> bool:
+        """Send ``message`` to the process; False when it is not running (any more)."""
+        if self._proc is None:
+            return False
+        try:
+            pickle.dump(message, self._proc.stdin)
+            self._proc.stdin.flush()
+            return True
+        except OSError:  # the process died: this one draws from here on (the figures it left too)
+            self._collect(self._stop())
+            return False
 
     def draw(self, path, time, rows, curves, title, size) -> None:
         """Draw the figure of :func:`plot_panels` into ``path``, in the worker process (numpy
@@ -145,15 +221,10 @@ class FigureWorker:
             for label, colour, angles in curves
         ]
         job = (str(path), np.asarray(time, float), tuple(rows), curves, title, tuple(size))
-        if self._proc is not None:
-            try:
-                pickle.dump(job, self._proc.stdin)
-                self._proc.stdin.flush()
-                self._sent.append(job)
-                return
-            except OSError:  # the process died: this one draws from here on (the figures it left too)
-                self._collect(self._stop())
-        self._draw_here(job)
+        if self._send(("draw", job)):
+            self._sent.append(job)
+        else:
+            self._draw_here(job)
 
     def _draw_here(self, job) -> None:
         try:
@@ -172,11 +243,12 @@ class FigureWorker:
         except OSError:
             pass
         try:
-            while True:
+            for _ in self._sent:  # one answer per figure, in order
                 path, error = pickle.load(proc.stdout)
                 answered[path] = error
         except (EOFError, pickle.UnpicklingError, OSError):
             pass
+        proc.kill()  # every figure answered: its exit is not waited for (a third of a second)
         proc.wait()
         proc.stdout.close()
         return answered
@@ -206,9 +278,15 @@ def _serve() -> None:
     out = sys.stdout.buffer
     while True:
         try:
-            job = pickle.load(sys.stdin.buffer)
+            kind, job = pickle.load(sys.stdin.buffer)
         except EOFError:
             return
+        if kind == "prepare":  # the panels of figures to come: built and drawn once now, no answer
+            try:
+                _panels(*job).warm()
+            except Exception:  # noqa: BLE001 - the figures' own drawing reports what fails
+                pass
+            continue
         try:
             plot_panels(*job)
             error = None

@@ -169,6 +169,12 @@ def console_main() -> int:
 
     The arguments are parsed first: ``--help`` and usage errors exit before JAX is imported."""
     args = build_parser().parse_args()
+    if args.command == "solve" and not args.no_plot:
+        # the process that draws the angles figures, started before JAX is imported (its own
+        # matplotlib import and its panels overlap this one's JAX import): see gojax solve
+        from .._drawing import FigureWorker
+
+        args.figure_worker = FigureWorker.for_angles(args.side == "both")
     from .._config import configure
 
     cache = os.environ.get("GOJAX_CACHE_DIR", None) != ""

@@ -134,12 +134,15 @@ def _limbs_of_static(args, static, markerset) -> tuple[str, dict]:
 
 
 def _solve_batch(args) -> int:
-    from .._drawing import FigureWorker
+    # the angles figures are drawn by another process, on another core: its matplotlib import
+    # and its drawing overlap this one's work (drawn here if it cannot start). The command line
+    # starts it before it imports JAX (gojax.cli.console_main); started here otherwise, with its
+    # panels built at once for the limbs asked for (both, unless a side is given).
+    figures = getattr(args, "figure_worker", None)
+    if figures is None and not args.no_plot:
+        from .._drawing import FigureWorker
 
-    # the angles figures are drawn by another process, on another core, started before JAX is
-    # imported: its matplotlib import and its drawing overlap this one's work (drawn here if it
-    # cannot start)
-    figures = None if args.no_plot else FigureWorker()
+        figures = FigureWorker.for_angles(getattr(args, "side", "both") == "both")
     try:
         return _solve_all(args, figures)
     finally:

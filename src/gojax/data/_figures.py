@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .._drawing import FigureWorker, plot_panels
+from .._drawing import ANGLE_LAYOUTS, FigureWorker, plot_panels
 from ..kinematics import PELVIS_ANGLE_NAMES
 
 __all__ = ["SIDE_COLOURS", "plot_angles", "plot_bilateral_angles", "angle_panels", "FigureWorker"]
@@ -39,8 +39,9 @@ def angle_panels(angles: dict, bilateral: bool, title: str = "", label: str = "g
     (:func:`gojax._drawing.plot_panels`): ``(rows, curves, title, size)`` for
     :func:`plot_angles` (``bilateral`` False) or :func:`plot_bilateral_angles`; what a
     :class:`FigureWorker` is sent."""
+    rows, size = ANGLE_LAYOUTS[bool(bilateral)]
     if not bilateral:
-        return ("hip", "knee", "ankle"), [(label, None, angles)], title, (13, 9)
+        return rows, [(label, None, angles)], title, size
     curves = []
     for side in ("right", "left"):
         n = len(side) + 1
@@ -48,4 +49,4 @@ def angle_panels(angles: dict, bilateral: bool, title: str = "", label: str = "g
         for k, a in enumerate(PELVIS_ANGLE_NAMES):
             mine[f"pelvis_{('FE', 'AA', 'IER')[k]}"] = mine.get(f"pelvis_{a}")
         curves.append((f"{label} {side}", SIDE_COLOURS[side], mine))
-    return ("pelvis", "hip", "knee", "ankle"), curves, title, (13, 11.5)
+    return rows, curves, title, size
