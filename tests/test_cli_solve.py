@@ -2,6 +2,7 @@
 bad input (each a clear message, exit status 2, no traceback)."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -239,6 +240,27 @@ def test_no_traceback_from_a_fresh_process(tmp_path):
     )
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and "no such file" in p.stderr
+
+
+def test_a_fresh_process_writes_every_result_before_it_ends(tmp_path):
+    """The ``gojax`` script ends its process at once after the command (no interpreter teardown):
+    the exit status, the whole report on stdout and every result file, the figure drawn by the
+    worker process included, are there."""
+    static = shared_data("opensim_gait2354_subject01", "subject01_static.trc")
+    walk = shared_data("opensim_gait2354_subject01", "subject01_walk1.trc")
+    out = tmp_path / "o"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # stdout buffered, as usual in a pipe
+    p = subprocess.run(
+        [sys.executable, "-m", "gojax.cli", "solve", str(static), str(walk), "--model", "SSS", "--side", "right",
+         "--out", str(out), "--quiet"],
+        capture_output=True, text=True, timeout=600, env=env,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert "subject01_walk1.trc" in p.stdout and p.stdout.rstrip().endswith(str(out)), p.stdout
+    s = json.loads((out / "summary.json").read_text())
+    assert s["frames"] == 151 and s["converged_fraction"] == 1.0
+    assert (out / "angles.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(np.loadtxt(out / "angles.csv", delimiter=",", skiprows=1)) == 151
 
 
 def test_cli_on_opensim_subject01(tmp_path, capsys):

@@ -1,5 +1,5 @@
 """The ``gojax`` command line: one module per sub-command (``demo``, ``solve``, ``compare``, ``fit``)."""
 
-from ._main import build_parser, console_main, main
+from ._main import build_parser, console_main, console_script, main
 
-__all__ = ["main", "console_main", "build_parser"]
+__all__ = ["main", "console_main", "console_script", "build_parser"]

@@ -14,7 +14,7 @@ from .._errors import Error
 from ._exit import EXIT_STATUS_HELP
 from ._subject import add_subject_options
 
-__all__ = ["main", "console_main", "build_parser"]
+__all__ = ["main", "console_main", "console_script", "build_parser"]
 
 
 def _command(module: str, name: str):
@@ -184,6 +184,24 @@ def console_main() -> int:
         configure(x64=True, cache=False)
         print(f"gojax: compilation cache off ({e})", file=sys.stderr)
     return _run(args)
+
+
+def console_script() -> None:
+    """The ``gojax`` script (and ``python -m gojax.cli``): :func:`console_main`, then the
+    process ends at once with its exit status. Every result is written and closed by then; the
+    interpreter's teardown that is skipped (the destructors of JAX's and XLA's objects and of
+    the modules) takes a third to half a second of every command (measured with jaxlib
+    0.10.2). JAX's pending effects are waited for and the output streams flushed first; an
+    exception that escapes the command ends the process as usual, with its traceback."""
+    status = console_main()
+    if "jax" in sys.modules:
+        sys.modules["jax"].effects_barrier()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can be said
+            pass
+    os._exit(status if isinstance(status, int) else 1)
 
 
 def main(argv=None) -> int:
