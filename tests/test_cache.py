@@ -138,3 +138,56 @@ def test_warmup_command_refuses_what_it_cannot_do(tmp_path):
     env = {**os.environ, "GOJAX_CACHE_DIR": str(tmp_path / "c")}
     bad = subprocess.run([str(gojax), "warmup", "--models", "SSX"], capture_output=True, text=True, env=env)
     assert bad.returncode == 2 and "SSX" in bad.stderr and "PPS" in bad.stderr
+
+
+_PRELOAD = """
+import sys, threading, numpy as np, jax, gojax as gj
+from gojax.solver import main_program_labels, preload_programs
+gj.configure(cache=sys.argv[1])
+events = []
+jax.monitoring.register_event_duration_secs_listener(lambda name, d, fun_name="", **_: events.append((name, fun_name)))
+SOLVER = ("jit(<lambda>)", "jit(call)")  # the solve program, traced (and lowered) or loaded
+model, trial, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=6)
+labels = main_program_labels([model.joint_models])
+mode = sys.argv[2]
+if mode == "before":  # loaded ahead, then solved: nothing traced, the program's compilation not redone
+    print("ready", preload_programs(labels + ["solve no such model"]))
+    n = len(events)
+    sol = gj.solve(model, trial)
+    print("traced", sum(e == ("/jax/core/compile/jaxpr_trace_duration", "<lambda>") for e in events[n:]))
+elif mode == "together":  # loaded by a second thread while this one solves: compiled once, by one of them
+    t = threading.Thread(target=preload_programs, args=(labels,))
+    t.start()
+    sol = gj.solve(model, trial)
+    t.join()
+print("compiled", sum(e[0] == "/jax/core/compile/backend_compile_duration" and e[1] in SOLVER for e in events))
+np.save(sys.argv[3], np.asarray(sol.q))
+"""
+
+
+def test_programs_loaded_ahead_are_the_programs_solve_runs(tmp_path):
+    """``preload_programs`` makes ready, from the program cache, the program that a later
+    ``gj.solve`` runs (found under its label): that solve traces nothing and gives the same q to
+    the last bit; a label with no program is skipped; loaded in a second thread while the solve
+    runs, the program is made once (the solve waits for it), not twice."""
+    import subprocess
+
+    cache = tmp_path / "cache"
+    q_first, _, _ = _solve_in_fresh_process(cache, tmp_path / "q0.npy")  # stores the program, notes its label
+
+    def run(mode):
+        out = subprocess.run(
+            [sys.executable, "-c", _PRELOAD, str(cache), mode, str(tmp_path / f"{mode}.npy")],
+            capture_output=True, text=True, timeout=600,
+        )  # fmt: skip
+        assert out.returncode == 0, out.stderr[-3000:]
+        return dict(line.split(" ", 1) for line in out.stdout.strip().splitlines()), np.load(tmp_path / f"{mode}.npy")
+
+    said, q = run("before")
+    assert "no such model" not in said["ready"] and said["ready"].count("solve ") == 1, said
+    assert said["traced"] == "0", said
+    np.testing.assert_array_equal(q, q_first)
+    alone = int(said["compiled"])
+    said, q = run("together")
+    assert int(said["compiled"]) == alone, said  # the solve program's compilation (a cache read) once
+    np.testing.assert_array_equal(q, q_first)

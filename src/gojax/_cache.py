@@ -13,6 +13,12 @@ seconds on a CPU). Two caches keep that work:
   a later process loads a program in milliseconds instead of tracing it (seconds), and
   JAX's cache serves its compilation.
 
+Each stored program is noted under a label that says what it is for (the joint model of each
+limb, the settings, the frames: :func:`gojax.solver.program_label`), so that a process can load
+a program ahead, before it has built the model it needs (:func:`preload_programs`; ``gojax
+solve`` does it in a second thread while it reads and calibrates). A program is only ever used
+for the exact key it was stored under.
+
 ``benchmarks/bench_compile.py`` and ``benchmarks/bench_process.py`` measure both.
 :func:`enable_compilation_cache` (or :func:`gojax.configure`) turns the disk caches on; the
 ``gojax`` command line uses ``~/.cache/gojax/jax`` unless ``GOJAX_CACHE_DIR`` says otherwise
@@ -23,15 +29,18 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import json
 import os
 import sys
 import tempfile
+import threading
 import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import jax
+import numpy as np
 
 __all__ = [
     "enable_compilation_cache",
@@ -42,6 +51,8 @@ __all__ = [
     "program_folder",
     "PROGRAMS_MAX_BYTES",
     "PROGRAM_LOAD_EVENT",
+    "PROGRAM_INDEX",
+    "preload_programs",
 ]
 
 #: The :mod:`jax.monitoring` event of a program loaded from disk (seconds), beside JAX's compile events.
@@ -168,7 +179,8 @@ _LAPACK, _NO_LAPACK = b"L", b"-"
 
 
 def _load(path: Path):
-    """The program stored at ``path`` (None when there is none, or it is damaged: then deleted)."""
+    """``(exported program, whether it calls LAPACK)`` stored at ``path`` (None when there is
+    none, or it is damaged: then deleted)."""
     from jax import export
 
     try:
@@ -186,38 +198,28 @@ def _load(path: Path):
         path.unlink(missing_ok=True)
         return None
     os.utime(path)  # recently used: pruned last
-    return _called(exported, blob[:1] == _LAPACK)
+    return exported, blob[:1] == _LAPACK
 
 
-def _called(exported, lapack: bool):
-    """``exported`` as a function of its arrays (:func:`jax.jit` of its ``call``; XLA compiles it
-    on the first call, or JAX's persistent cache serves it). Lowering a call of an exported
-    program sets up JAX's CPU LAPACK kernels, whatever the program: that imports scipy, a third
-    of a second of a warm ``gojax solve``. For a program without a LAPACK call (``lapack``
-    false: the main solver's), that set-up is skipped during its one lowering."""
-    program = jax.jit(exported.call)
+def _compiled(program, avals, lapack: bool):
+    """``program`` (a :func:`jax.jit` function) lowered for ``avals`` and compiled (or its
+    compilation read from JAX's persistent cache). Lowering a call of an exported program sets
+    up JAX's CPU LAPACK kernels, whatever the program: that imports scipy, a third of a second
+    of a warm ``gojax solve``. For a program without a LAPACK call (``lapack`` false: the main
+    solver's), that set-up is skipped during its lowering."""
     if lapack:
-        return program
-    lowered = False
+        return program.lower(*avals).compile()
+    try:
+        from jax._src.export import _export
 
-    def call(*args):
-        nonlocal lowered
-        if lowered:
-            return program(*args)
-        lowered = True
-        try:
-            from jax._src.export import _export
-
-            setup = _export._ensure_backends_initialized
-        except (ImportError, AttributeError):  # another JAX: its own set-up stays
-            return program(*args)
-        _export._ensure_backends_initialized = lambda platforms: None
-        try:
-            return program(*args)
-        finally:
-            _export._ensure_backends_initialized = setup
-
-    return call
+        setup = _export._ensure_backends_initialized
+    except (ImportError, AttributeError):  # another JAX: its own set-up stays
+        return program.lower(*avals).compile()
+    _export._ensure_backends_initialized = lambda platforms: None
+    try:
+        return program.lower(*avals).compile()
+    finally:
+        _export._ensure_backends_initialized = setup
 
 
 def _store(path: Path, exported, lapack: bool) -> None:
@@ -242,7 +244,7 @@ def _prune(folder: Path, max_bytes: int) -> None:
             f.unlink(missing_ok=True)
 
 
-def run_program(name: str, fn: Callable, static, dynamic) -> tuple:
+def run_program(name: str, fn: Callable, static, dynamic, *, label: str | None = None) -> tuple:
     """``fn(static, dynamic)``, traced once per key and kept (see the module docstring).
 
     ``static`` holds everything that is not an array (settings, a model's structure:
@@ -257,31 +259,112 @@ def run_program(name: str, fn: Callable, static, dynamic) -> tuple:
     compiled executable itself is not reliable on the CPU, measured with jaxlib 0.10.2: one
     compiled in a process that had loaded other executables, from JAX's cache or this one,
     refers to their kernels by name, and a later process that loads it fails with "Function
-    iota.74_kernel not found".)
+    iota.74_kernel not found".) ``label`` names what the program is for (see
+    :func:`preload_programs`): the program stored last under a label is the one a later
+    process can load ahead. A program that another thread is loading is waited for (the wait
+    is counted as :data:`PROGRAM_LOAD_EVENT`), not loaded twice.
     """
     leaves, treedef = jax.tree_util.tree_flatten(dynamic)
     key = _program_key(name, static, treedef, leaves)
-    program = _PROGRAMS.get(key)
-    if program is None:
-        flat = jax.jit(lambda *xs: tuple(fn(static, jax.tree_util.tree_unflatten(treedef, xs))))
-        folder = program_folder()
-        if folder is None:
-            program = flat
-        else:
-            from jax import export
-
-            path = folder / f"{name}-{key[:40]}.bin"
-            t0 = time.perf_counter()
-            program = _load(path)
-            if program is not None:
-                jax.monitoring.record_event_duration_secs(PROGRAM_LOAD_EVENT, time.perf_counter() - t0)
-            else:
-                # LAPACK calls (the fallback methods' factorisations) have no cross-version
-                # guarantee; the key holds the exact jaxlib version, so none is needed here
-                everything = [export.DisabledSafetyCheck.custom_call("ALL")]
-                exported = export.export(flat, disabled_checks=everything)(*leaves)
-                lapack = "lapack" in exported.mlir_module()
-                _store(path, exported, lapack)
-                program = _called(exported, lapack)  # the program later processes load: one XLA compilation
-        _PROGRAMS[key] = program
+    t0 = time.perf_counter()
+    with _key_lock(key):
+        program = _PROGRAMS.get(key)
+        if program is not None and time.perf_counter() - t0 > 1e-3:  # prepared by another thread meanwhile
+            jax.monitoring.record_event_duration_secs(PROGRAM_LOAD_EVENT, time.perf_counter() - t0)
+        if program is None:
+            program = _PROGRAMS[key] = _prepare(name, fn, static, treedef, leaves, key, label)
     return program(*leaves)
+
+
+def _prepare(name: str, fn: Callable, static, treedef, leaves, key: str, label: str | None):
+    """The compiled program of ``key``: loaded from the program cache, or traced (and stored)."""
+    avals = [jax.ShapeDtypeStruct(np.shape(x), x.dtype, weak_type=bool(getattr(x, "weak_type", False))) for x in leaves]
+    flat = jax.jit(lambda *xs: tuple(fn(static, jax.tree_util.tree_unflatten(treedef, xs))))
+    folder = program_folder()
+    if folder is None:
+        return flat.lower(*avals).compile()
+    from jax import export
+
+    path = folder / f"{name}-{key[:40]}.bin"
+    t0 = time.perf_counter()
+    loaded = _load(path)
+    if loaded is not None:
+        jax.monitoring.record_event_duration_secs(PROGRAM_LOAD_EVENT, time.perf_counter() - t0)
+        exported, lapack = loaded
+    else:
+        # LAPACK calls (the fallback methods' factorisations) have no cross-version
+        # guarantee; the key holds the exact jaxlib version, so none is needed here
+        everything = [export.DisabledSafetyCheck.custom_call("ALL")]
+        exported = export.export(flat, disabled_checks=everything)(*avals)
+        lapack = "lapack" in exported.mlir_module()
+        _store(path, exported, lapack)
+    if label is not None:
+        _remember(folder, label, name, key)
+    # the program later processes load: one XLA compilation (or a read of JAX's cache)
+    return _compiled(jax.jit(exported.call), avals, lapack)
+
+
+_KEY_LOCKS: dict[str, threading.Lock] = {}
+_KEY_LOCKS_LOCK = threading.Lock()
+
+
+def _key_lock(key: str) -> threading.Lock:
+    with _KEY_LOCKS_LOCK:
+        return _KEY_LOCKS.setdefault(key, threading.Lock())
+
+
+#: The file, in the program folder, of ``{label: [name, key]}``: the program stored last under each label.
+PROGRAM_INDEX = "labels.json"
+
+
+def _remember(folder: Path, label: str, name: str, key: str) -> None:
+    """Note the program ``name``, ``key`` as the one of ``label`` (atomic; a write lost to another
+    process costs a preload, not a result)."""
+    index = _index(folder)
+    if index.get(label) == [name, key]:
+        return
+    index[label] = [name, key]
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            json.dump(index, f, indent=0, sort_keys=True)
+        os.replace(tmp, folder / PROGRAM_INDEX)
+    except OSError:
+        pass
+
+
+def _index(folder: Path) -> dict:
+    try:
+        index = json.loads((folder / PROGRAM_INDEX).read_text())
+        return index if isinstance(index, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def preload_programs(labels) -> list[str]:
+    """Load and compile (or read from JAX's persistent cache), in this thread, the programs stored
+    last under ``labels`` (:func:`run_program`), so that the calls that need them find them
+    ready: a command can do this in a second thread while it reads its files, and XLA's part of
+    the work leaves Python's lock free meanwhile. A label without a stored program, or whose
+    program cannot be loaded, is skipped; a program is only ever used for the exact key it was
+    stored under, so a label that now means another program costs time, never a result.
+    Returns the labels whose programs were made ready."""
+    folder = program_folder()
+    if folder is None:
+        return []
+    index, ready = _index(folder), []
+    for label in labels:
+        entry = index.get(label)
+        if not (isinstance(entry, list) and len(entry) == 2 and all(isinstance(x, str) for x in entry)):
+            continue
+        name, key = entry
+        with _key_lock(key):
+            if key not in _PROGRAMS:
+                loaded = _load(folder / f"{Path(name).name}-{key[:40]}.bin")
+                if loaded is None:
+                    continue
+                exported, lapack = loaded
+                avals = [jax.ShapeDtypeStruct(a.shape, a.dtype, weak_type=a.weak_type) for a in exported.in_avals]
+                _PROGRAMS[key] = _compiled(jax.jit(exported.call), avals, lapack)
+        ready.append(label)
+    return ready

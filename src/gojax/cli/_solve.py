@@ -143,11 +143,56 @@ def _solve_batch(args) -> int:
         from .._drawing import FigureWorker
 
         figures = FigureWorker.for_angles(getattr(args, "side", "both") == "both")
+    preload = _Preload(args)
     try:
         return _solve_all(args, figures)
     finally:
+        preload.stop()
         if figures is not None:
             figures.close()  # after an error: every figure sent is finished before the command ends
+
+
+class _Preload:
+    """The solver programs that the command will run, loaded in a second thread while it reads and
+    calibrates (:func:`gojax.solver.preload_programs`; where earlier commands stored them: a warm
+    cache), for the joint models of ``--model`` and the limbs of ``--side`` (both by default: a
+    static with one limb's markers makes that guess useless, not wrong). XLA's reading of a
+    compiled program leaves Python's lock free, so it overlaps this thread's work; a program
+    the solve needs while it is being loaded is waited for, not loaded twice."""
+
+    def __init__(self, args):
+        import threading
+
+        from ..model import JOINT_MODELS
+        from ..solver import main_program_labels
+
+        models = list(JOINT_MODELS) if args.model.strip().lower() == "all" else _model_names(args.model)
+        sides = (args.side,) if args.side in ("right", "left") else ("right", "left")
+        self._labels = main_program_labels([{s: m for s in sides} for m in models if m in JOINT_MODELS])
+        self._stopped = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="gojax-preload", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        from ..solver import preload_programs
+
+        for label in self._labels:
+            if self._stopped.is_set():
+                return
+            try:
+                preload_programs([label])
+            except Exception:  # noqa: BLE001 - the solve loads the program itself, and reports what fails
+                pass
+
+    def stop(self) -> None:
+        """No further program; wait for the one being loaded (none is left half-made at exit)."""
+        self._stopped.set()
+        self._thread.join()
+
+
+def _model_names(option: str) -> list[str]:
+    """The joint models of ``--model``, as written (upper case); ``all`` is the caller's."""
+    return [m.strip().upper() for m in option.split(",") if m.strip()]
 
 
 def _solve_all(args, figures) -> int:
@@ -159,7 +204,7 @@ def _solve_all(args, figures) -> int:
     from ..solver import solve as solve_trial
     from ..subject import SubjectError, calibrate_limbs, calibrate_static, check_fit, check_trial, load_standard
 
-    models = [m.strip().upper() for m in args.model.split(",") if m.strip()]
+    models = _model_names(args.model)
     if args.model.strip().lower() == "all":
         models = list(JOINT_MODELS)
     if not models:

@@ -14,6 +14,7 @@ from .._cache import (
     default_cache_dir,
     enable_compilation_cache,
     memory_maps,
+    preload_programs,
     program_folder,
     release_compiled_if_needed,
     run_program,
@@ -28,7 +29,7 @@ from ._newton import al_frame, batched, kkt_frame, kkt_residual
 from ._padding import pad_markers, padded_model
 from ._results import IMPLAUSIBLE, NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import BATCHINGS, AugmentedLagrangian, KKTNewton, Padding, RigidSQP, Solver
-from ._solve import frame_sharding, solve, warm_up
+from ._solve import frame_sharding, main_program_labels, program_label, solve, warm_up
 from ._sqp import full_multipliers, marker_gradient_hessian, project_to_rigid, solve_sqp
 
 __all__ = [
@@ -43,5 +44,5 @@ __all__ = [
     "full_multipliers", "joint_jacobian", "joint_groups", "group_jacobians", "marker_gradient_hessian",
     # the compilation and program caches and the memory-map guard
     "enable_compilation_cache", "default_cache_dir", "run_program", "program_folder", "memory_maps",
-    "release_compiled_if_needed",
+    "release_compiled_if_needed", "preload_programs", "program_label", "main_program_labels",
 ]  # fmt: skip

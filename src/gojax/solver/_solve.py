@@ -27,6 +27,7 @@ markers by implicit differentiation, whichever path ran.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import threading
 import time
 from collections.abc import Sequence
@@ -48,7 +49,7 @@ from ._padding import pad_markers, padded_model
 from ._results import SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import Solver
 
-__all__ = ["solve", "warm_up", "frame_sharding", "FALLBACK_CHUNK"]
+__all__ = ["solve", "warm_up", "frame_sharding", "FALLBACK_CHUNK", "program_label", "main_program_labels"]
 
 #: Frames per call of a fallback method (the frames that need one, padded to a multiple of it).
 FALLBACK_CHUNK = 16
@@ -103,8 +104,27 @@ def _solve_chunk(model: Model, solver: Solver, markers, q_init, sharding) -> Sol
     if sharding is not None:
         return solve_arrays(model, solver, jax.device_put(jnp.asarray(markers), sharding), q_init)
     arrays, static = eqx.partition(model, eqx.is_array)
-    out = run_program("solve", _solve_program, (static, solver), (arrays, markers, q_init))
+    label = program_label(model.joint_models, solver, markers.shape[0], q_init is not None)
+    out = run_program("solve", _solve_program, (static, solver), (arrays, markers, q_init), label=label)
     return Solution(**dict(zip(_SOLUTION_ARRAYS, out)))
+
+
+def program_label(joint_models: dict, solver: Solver, frames: int, started: bool = False) -> str:
+    """What a program of :func:`solve` is for, as the program cache notes it
+    (:func:`gojax.solver.preload_programs`): the joint model of each limb (``{side: "PPS"}``, as
+    :attr:`Model.joint_models`), the settings of the program (those of the main program:
+    ``solver`` without its fallbacks), its frames and whether it takes a ``q_init``."""
+    limbs = ",".join(f"{side}:{joint_models[side]}" for side in sorted(joint_models))
+    digest = hashlib.sha256(repr(solver).encode()).hexdigest()[:12]
+    return f"solve {limbs} {frames} frames{' q_init' if started else ''} {digest}"
+
+
+def main_program_labels(joint_models: Sequence[dict], solver: Solver | None = None) -> list[str]:
+    """The labels (:func:`program_label`) of the main programs that :func:`solve` runs for models
+    of these ``joint_models`` on one device, without a ``q_init``: what a command can hand to
+    :func:`gojax.solver.preload_programs` before it has built its models."""
+    solver = Solver() if solver is None else solver
+    return [program_label(j, _main_settings(solver), solver.padding.chunk_frames) for j in joint_models]
 
 
 def _main_settings(solver: Solver) -> Solver:
