@@ -16,7 +16,7 @@ def test_release_unmaps_compiled_programs_and_solving_goes_on():
     if memory_maps() is None:
         pytest.skip("/proc/self/maps not available (not Linux)")
     model, trial, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=6)
-    jax.clear_caches()
+    release_compiled_if_needed(1e-9)  # JAX's compiled programs and gojax's (kept compiled) dropped
     unheld = memory_maps()[0]
     before = gj.solve(model, trial)
     jax.block_until_ready(before.q)

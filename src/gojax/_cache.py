@@ -107,8 +107,9 @@ def release_compiled_if_needed(fraction: float = 0.5) -> bool:
     P models about 3,000). A process that compiles many (a study over many models and trial
     lengths, a test session) reaches the Linux limit (``vm.max_map_count``, 65,530 by
     default), and the next compilation then dies with a segmentation fault inside XLA.
-    :func:`jax.clear_caches` unmaps them; later calls compile again (or load from the
-    persistent cache, :func:`enable_compilation_cache`). The study functions call this
+    Dropping JAX's caches (:func:`jax.clear_caches`) and gojax's compiled programs (which
+    :func:`run_program` keeps itself: :func:`jax.clear_caches` alone leaves them) unmaps them;
+    later calls compile again (or load from the persistent cache, :func:`enable_compilation_cache`). The study functions call this
     between models; a long-running program of one's own can call it between trials.
     """
     import gc
