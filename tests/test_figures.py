@@ -75,7 +75,7 @@ def test_the_worker_prepares_panels_and_draws_the_same_figures(tmp_path):
     pytest.importorskip("matplotlib")
     from gojax import _drawing
 
-    variants = _variants()
+    variants = [_variants()[k] for k in (0, 1, 4)]  # both limbs, titled: the panels prepared, drawn again
     worker = FigureWorker(prepare=[(*_drawing.ANGLE_LAYOUTS[True], True)])
     for k, (t, panels) in enumerate(variants):
         worker.draw(tmp_path / f"worker{k}.png", t, *panels)
@@ -84,6 +84,30 @@ def test_the_worker_prepares_panels_and_draws_the_same_figures(tmp_path):
         _drawing._TEMPLATES.clear()
         here = _drawing.plot_panels(tmp_path / f"here{k}.png", t, *panels)
         assert (tmp_path / f"worker{k}.png").read_bytes() == here.read_bytes(), k
+
+
+def test_a_figure_rendered_before_its_folder_exists_is_saved_into_it(tmp_path):
+    """`gojax solve` has the figure drawn while it writes the results: rendered first, saved once
+    the folder is in place (the same bytes as drawn here), or discarded (nothing written, nothing
+    said); with the process gone, a rendered figure is drawn here when saved."""
+    pytest.importorskip("matplotlib")
+    t, angles = _angles()
+    panels = angle_panels(angles, True, "trial: PPS", "gojax PPS")
+    here = plot_bilateral_angles(tmp_path / "here.png", t, angles, title="trial: PPS", label="gojax PPS")
+    worker = FigureWorker.for_angles(True)
+    kept, dropped = worker.render(t, *panels), worker.render(t, *panels)
+    folder = tmp_path / "results"
+    folder.mkdir()  # after the figures were sent
+    worker.save(kept, folder / "angles.png")
+    worker.discard(dropped)
+    late = worker.render(t, *panels)
+    worker._proc.kill()  # the process dies with a figure rendered and not yet saved
+    worker._proc.wait()
+    worker.save(late, folder / "late.png")
+    assert worker.close() == {}
+    assert (folder / "angles.png").read_bytes() == here.read_bytes()
+    assert (folder / "late.png").read_bytes() == here.read_bytes()
+    assert sorted(p.name for p in folder.iterdir()) == ["angles.png", "late.png"]
 
 
 def test_a_figure_that_cannot_be_drawn_is_said(tmp_path):

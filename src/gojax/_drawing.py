@@ -3,14 +3,17 @@
 :class:`FigureWorker` runs this file as a script in a second process, which draws the figures of a
 command on another core while the command goes on (``gojax solve`` starts it before it imports JAX).
 
-As a script it reads pickled messages from its standard input until it closes: ``("draw", (path,
-time, rows, curves, title, size))``, drawn with :func:`plot_panels` and answered on its standard
-output with a pickled ``(path, None)`` or ``(path, message)``, and ``("prepare", (rows, size,
-titled))``, the panels of figures to come, built and drawn once (no answer).
+As a script it reads pickled messages from its standard input until it closes: ``("prepare",
+(rows, size, titled))``, the panels of figures to come, built and drawn once; ``("render", (ticket,
+(time, rows, curves, title, size)))``, a figure drawn with :func:`plot_panels` into memory;
+``("save", (ticket, path))``, that figure written into ``path`` and answered on its standard
+output with a pickled ``(path, None)`` or ``(path, message)``; ``("discard", ticket)``. Only a
+save is answered.
 """
 
 from __future__ import annotations
 
+import os
 import pickle
 import subprocess
 import sys
@@ -139,14 +142,14 @@ class _Panels:
             if title:
                 added.append(self.figure.suptitle(title))
             # 1300 x 900 pixels (one limb); zlib level 3: a third less time than its default 6, 6 % larger
-            self.figure.savefig(path, dpi=100, pil_kwargs={"compress_level": 3})
+            self.figure.savefig(path, dpi=100, format="png", pil_kwargs={"compress_level": 3})
         finally:
             for artist in added:
                 artist.remove()
             for ax in self.axes.flat:  # limits from the next curves again, as on new panels
                 ax.relim()
                 ax.set_autoscale_on(True)
-        return Path(path)
+        return Path(path) if isinstance(path, (str, os.PathLike)) else path
 
 
 _TEMPLATES: dict[tuple, _Panels] = {}
@@ -161,7 +164,7 @@ def _panels(rows, size, titled: bool) -> _Panels:
 
 
 def plot_panels(path, time, rows, curves, title: str, size) -> Path:
-    """Panels of ``rows`` (joints, or "pelvis") x (FE, AA, IER): one line per curve ``(label,
+    """A PNG at ``path`` (a file name, or a binary file object) of panels of ``rows`` (joints, or "pelvis") x (FE, AA, IER): one line per curve ``(label,
     colour or None for matplotlib's first, {"hip_FE": [F] deg, ...})``, grey bands where a curve
     is NaN; see :func:`plot_angles`. The panels of a layout are built once per process and drawn
     again for every figure of that layout (one figure at a time)."""
@@ -173,10 +176,13 @@ class FigureWorker:
     """A process that draws angles figures while the command goes on (on another core: its
     matplotlib import and drawing overlap the command's JAX import and solving).
 
-    ``draw(path, ...)`` sends a job (the arguments of :func:`plot_panels`); ``close()`` waits for
-    every figure and returns ``{path: error message}`` of those that could not be drawn. When the
-    process cannot be started (or dies), the figures are drawn in this process instead, so a
-    figure is never lost without a message."""
+    ``render(time, rows, curves, title, size)`` (the arguments of :func:`plot_panels` after its
+    path) sends a figure to be drawn and returns its ticket; ``save(ticket, path)`` has it written
+    into ``path`` once the command's folder is ready (it is drawn meanwhile), ``discard(ticket)``
+    drops it, and ``draw(path, ...)`` renders and saves at once. ``close()`` waits for every
+    figure saved and returns ``{path: error message}`` of those that could not be drawn or
+    written. When the process cannot be started (or dies), the figures are drawn in this process
+    instead, so a figure is never lost without a message."""
 
     def __init__(self, prepare=()):
         """``prepare``: ``(rows, size, titled)`` of the figures to come, whose panels the process
@@ -190,8 +196,10 @@ class FigureWorker:
             )
         except OSError:
             self._proc = None
-        self._sent = []
+        self._jobs = {}  # ticket -> the figure's arguments: drawn here if the process cannot
+        self._saved = []  # (ticket, path) sent to the process, in order: one answer each
         self._failed = {}
+        self._tickets = 0
         for rows, size, titled in prepare:
             self._send(("prepare", (tuple(rows), tuple(size), bool(titled))))
 
@@ -213,24 +221,42 @@ class FigureWorker:
             self._collect(self._stop())
             return False
 
-    def draw(self, path, time, rows, curves, title, size) -> None:
-        """Draw the figure of :func:`plot_panels` into ``path``, in the worker process (numpy
-        arrays only cross over)."""
+    def render(self, time, rows, curves, title, size) -> int:
+        """Start drawing the figure of :func:`plot_panels` (in the worker process: numpy arrays only
+        cross over); returns its ticket for :meth:`save` or :meth:`discard`."""
         curves = [
             (label, colour, {k: None if v is None else np.asarray(v, float) for k, v in angles.items()})
             for label, colour, angles in curves
         ]
-        job = (str(path), np.asarray(time, float), tuple(rows), curves, title, tuple(size))
-        if self._send(("draw", job)):
-            self._sent.append(job)
-        else:
-            self._draw_here(job)
+        job = (np.asarray(time, float), tuple(rows), curves, title, tuple(size))
+        ticket = self._tickets
+        self._tickets += 1
+        self._jobs[ticket] = job
+        self._send(("render", (ticket, job)))  # not sent: drawn here when saved
+        return ticket
 
-    def _draw_here(self, job) -> None:
+    def save(self, ticket: int, path) -> None:
+        """Write the figure of ``ticket`` into ``path`` (after it is drawn)."""
+        path = str(path)
+        if self._send(("save", (ticket, path))):
+            self._saved.append((ticket, path))
+        else:
+            self._draw_here(path, self._jobs.pop(ticket))
+
+    def discard(self, ticket: int) -> None:
+        """Drop the figure of ``ticket`` (its trial's results were not written)."""
+        self._jobs.pop(ticket, None)
+        self._send(("discard", ticket))
+
+    def draw(self, path, time, rows, curves, title, size) -> None:
+        """Draw the figure of :func:`plot_panels` into ``path``: :meth:`render` and :meth:`save`."""
+        self.save(self.render(time, rows, curves, title, size), path)
+
+    def _draw_here(self, path, job) -> None:
         try:
-            plot_panels(*job)
+            plot_panels(path, *job)
         except Exception as e:  # noqa: BLE001 - reported by close()
-            self._failed[job[0]] = f"{type(e).__name__}: {e}"
+            self._failed[path] = f"{type(e).__name__}: {e}"
 
     def _stop(self) -> dict:
         """End the process after its last figure: ``{path: None or error}`` of its answers."""
@@ -243,7 +269,7 @@ class FigureWorker:
         except OSError:
             pass
         try:
-            for _ in self._sent:  # one answer per figure, in order
+            for _ in self._saved:  # one answer per figure saved, in order
                 path, error = pickle.load(proc.stdout)
                 answered[path] = error
         except (EOFError, pickle.UnpicklingError, OSError):
@@ -254,46 +280,62 @@ class FigureWorker:
         return answered
 
     def _collect(self, answered: dict) -> None:
-        """The figures sent, after the process's ``answered``: its errors kept, those it did not
+        """The figures saved, after the process's ``answered``: its errors kept, those it did not
         answer (it ended before them) drawn here."""
-        for job in self._sent:
-            if job[0] not in answered:
-                self._draw_here(job)
-            elif answered[job[0]] is not None:
-                self._failed[job[0]] = answered[job[0]]
-        self._sent = []
+        for ticket, path in self._saved:
+            job = self._jobs.pop(ticket, None)
+            if path not in answered:
+                self._draw_here(path, job)
+            elif answered[path] is not None:
+                self._failed[path] = answered[path]
+        self._saved = []
 
     def close(self) -> dict:
-        """Wait for every figure; ``{path: message}`` of those that could not be drawn."""
+        """Wait for every figure saved; ``{path: message}`` of those that could not be drawn or written."""
         self._collect(self._stop())
         return dict(self._failed)
 
 
 def _serve() -> None:
-    """The worker process: draw every job read from standard input, answer each."""
+    """The worker process: draw every figure sent, write it where and when it is saved, answer each save."""
+    import io
+
     import matplotlib  # noqa: F401 - imported before the first job arrives
     from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: F401
     from matplotlib.figure import Figure  # noqa: F401
 
     out = sys.stdout.buffer
+    drawn = {}  # ticket -> (PNG bytes, None) or (None, error)
     while True:
         try:
-            kind, job = pickle.load(sys.stdin.buffer)
+            kind, body = pickle.load(sys.stdin.buffer)
         except EOFError:
             return
         if kind == "prepare":  # the panels of figures to come: built and drawn once now, no answer
             try:
-                _panels(*job).warm()
+                _panels(*body).warm()
             except Exception:  # noqa: BLE001 - the figures' own drawing reports what fails
                 pass
-            continue
-        try:
-            plot_panels(*job)
-            error = None
-        except Exception as e:  # noqa: BLE001 - answered to the command, which reports it
-            error = f"{type(e).__name__}: {e}"
-        pickle.dump((job[0], error), out)
-        out.flush()
+        elif kind == "render":
+            ticket, job = body
+            try:
+                png = io.BytesIO()
+                plot_panels(png, *job)
+                drawn[ticket] = (png.getvalue(), None)
+            except Exception as e:  # noqa: BLE001 - answered when it is saved
+                drawn[ticket] = (None, f"{type(e).__name__}: {e}")
+        elif kind == "discard":
+            drawn.pop(body, None)
+        elif kind == "save":
+            ticket, path = body
+            png, error = drawn.pop(ticket, (None, "the figure was never sent to be drawn"))
+            if error is None:
+                try:
+                    Path(path).write_bytes(png)
+                except OSError as e:
+                    error = f"{type(e).__name__}: {e}"
+            pickle.dump((path, error), out)
+            out.flush()
 
 
 if __name__ == "__main__":

@@ -277,6 +277,7 @@ def _solve_all(args, figures) -> int:
             continue
         for m in models:
             bar.show(f"{p.name} {m}")
+            figure = None  # the ticket of the angles figure the worker is drawing
             try:
                 # one static calibrates each model once for every trial with the same labels
                 key = None if static is None else (m, tuple(sorted(trial.labels)))
@@ -316,6 +317,8 @@ def _solve_all(args, figures) -> int:
                 fit = check_fit(cal, tr, sol)  # converged frames beyond the static: IMPLAUSIBLE (kept, flagged)
                 sol = fit.apply(sol)
                 kin = joint_kinematics(model, sol.q)
+                if figures is not None:  # drawn by the worker while this one writes the results
+                    figure = figures.render(*angles_figure(model, tr, sol, kin))
                 extra = {"axes": axes.reason, "axes_confident": bool(axes.confident), "file": str(p)}
                 if lacking or static_lacking:
                     extra["limbs_not_solved"] = {
@@ -333,8 +336,9 @@ def _solve_all(args, figures) -> int:
                 write_in_place(
                     d, _write_outputs, args, model, tr, sol, kin, summary, f"{p.name}: {m}", normative, plot=here
                 )
-                if figures is not None:  # drawn by the worker into the results, while the command goes on
-                    figures.draw(d / "angles.png", *angles_figure(model, tr, sol, kin))
+                if figure is not None:  # written into the results, now in place
+                    figures.save(figure, d / "angles.png")
+                    figure = None
                 if getattr(args, "compare_vendor", False) and not args.no_plot:
                     write_vendor_figure(
                         d, tr.time, kin, vendor, summary["vendor_comparison"], f"{p.name} {m}", cal.side
@@ -347,6 +351,9 @@ def _solve_all(args, figures) -> int:
                 failed(f"{p.name} {m}", msg, folder, [m])
             except OSError as e:  # writing the results
                 failed(f"{p.name} {m}", f"cannot write the results: {e}", folder, [m])
+            finally:
+                if figure is not None:  # its trial's results were not written
+                    figures.discard(figure)
             bar.step(f"{p.name} {m}")
     if figures is not None:
         bar.show("figures")
