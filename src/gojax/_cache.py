@@ -109,8 +109,9 @@ def release_compiled_if_needed(fraction: float = 0.5) -> bool:
     default), and the next compilation then dies with a segmentation fault inside XLA.
     Dropping JAX's caches (:func:`jax.clear_caches`) and gojax's compiled programs (which
     :func:`run_program` keeps itself: :func:`jax.clear_caches` alone leaves them) unmaps them;
-    later calls compile again (or load from the persistent cache, :func:`enable_compilation_cache`). The study functions call this
-    between models; a long-running program of one's own can call it between trials.
+    later calls compile again (or load from the persistent cache, :func:`enable_compilation_cache`).
+    The study functions call this between models; a long-running program of one's own can call
+    it between trials.
     """
     import gc
 
