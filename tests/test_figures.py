@@ -60,12 +60,12 @@ def test_panels_drawn_again_give_the_figure_drawn_on_new_panels(tmp_path):
 
     variants = _variants()
     again = []
-    _drawing._TEMPLATES.clear()
+    _drawing._KEPT_PANELS.clear()
     for k, (t, panels) in enumerate(variants):  # one after the other, on the panels kept
         again.append(_drawing.plot_panels(tmp_path / f"again{k}.png", t, *panels).read_bytes())
-    assert len(_drawing._TEMPLATES) == 4  # both limbs and one, with and without a title: reused
+    assert len(_drawing._KEPT_PANELS) == 4  # both limbs and one, with and without a title: reused
     for k, (t, panels) in enumerate(variants):
-        _drawing._TEMPLATES.clear()  # new panels for this figure alone
+        _drawing._KEPT_PANELS.clear()  # new panels for this figure alone
         new = _drawing.plot_panels(tmp_path / f"new{k}.png", t, *panels).read_bytes()
         assert again[k] == new, f"figure {k} differs when drawn on panels drawn before"
     assert len({again[0], again[1], again[2]}) == 3  # the figures do differ (the check can fail)
@@ -81,7 +81,7 @@ def test_the_worker_prepares_panels_and_draws_the_same_figures(tmp_path):
         worker.draw(tmp_path / f"worker{k}.png", t, *panels)
     assert worker.close() == {}
     for k, (t, panels) in enumerate(variants):
-        _drawing._TEMPLATES.clear()
+        _drawing._KEPT_PANELS.clear()
         here = _drawing.plot_panels(tmp_path / f"here{k}.png", t, *panels)
         assert (tmp_path / f"worker{k}.png").read_bytes() == here.read_bytes(), k
 
