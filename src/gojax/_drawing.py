@@ -66,9 +66,9 @@ ANGLE_LAYOUTS = {False: (("hip", "knee", "ankle"), (13, 9)), True: (("pelvis", "
 class _Panels:
     """A figure of ``rows`` x (FE, AA, IER) panels with what does not depend on the data (margins,
     panel titles, axis labels, grids), drawn again and again: :meth:`draw` adds a trial's curves,
-    saves the figure and takes them away. Building the panels and their ticks is half the time of
-    a figure drawn from nothing (0.37 of 0.83 s, measured with matplotlib 3.11); the figure drawn is the same,
-    pixel for pixel (``tests/test_figures.py``)."""
+    saves the figure and takes them away. Building the panels and their ticks is about half the
+    time of a figure drawn from nothing (0.37 of 0.83 s, measured with matplotlib 3.11); the
+    figure drawn is the same, pixel for pixel (``tests/test_figures.py``)."""
 
     def __init__(self, rows, size, titled: bool):
         from matplotlib.backends.backend_agg import FigureCanvasAgg
