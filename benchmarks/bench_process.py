@@ -84,7 +84,7 @@ OPENSIM_PROBE = "import opensim as osim; print(osim.GetVersionAndDate())"
 
 def gojax_command() -> list[str]:
     """The ``gojax`` console script of this interpreter's environment (else on PATH, else
-    ``python -m gojax.cli``, which runs the same ``console_main``)."""
+    ``python -m gojax.cli``, which runs the same ``console_script``)."""
     beside = Path(sys.executable).parent / "gojax"
     if beside.is_file() and os.access(beside, os.X_OK):
         return [str(beside)]
