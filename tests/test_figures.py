@@ -4,6 +4,7 @@ drawn in the command's own process, and a figure that cannot be drawn is said, n
 import numpy as np
 import pytest
 
+from gojax._drawing import FigurePool
 from gojax.data import FigureWorker, plot_bilateral_angles
 from gojax.data._figures import angle_panels
 
@@ -110,6 +111,30 @@ def test_a_figure_rendered_before_its_folder_exists_is_saved_into_it(tmp_path):
     assert sorted(p.name for p in folder.iterdir()) == ["angles.png", "late.png"]
 
 
+def test_a_pool_deals_the_figures_to_its_processes(tmp_path):
+    """`gojax solve` with many figures draws them on two processes: dealt out in turn, each the
+    figure drawn here, and a figure one process cannot write is said."""
+    pytest.importorskip("matplotlib")
+    from gojax import _drawing
+
+    variants = [_variants()[k] for k in (0, 1, 4)]
+    pool = FigurePool.for_angles(True)
+    pool.add_process()
+    assert pool.processes == 2
+    tickets = [pool.render(t, *panels) for t, panels in variants]
+    assert [k for k, _ in tickets] == [0, 1, 0]  # in turn
+    for k, ticket in enumerate(tickets):
+        pool.save(ticket, tmp_path / f"pool{k}.png")
+    bad = tmp_path / "no such folder" / "angles.png"
+    pool.draw(bad, variants[0][0], *variants[0][1])  # the second process's figure
+    failed = pool.close()
+    assert list(failed) == [str(bad)] and "No such file or directory" in failed[str(bad)], failed
+    for k, (t, panels) in enumerate(variants):
+        _drawing._KEPT_PANELS.clear()
+        here = _drawing.plot_panels(tmp_path / f"here{k}.png", t, *panels)
+        assert (tmp_path / f"pool{k}.png").read_bytes() == here.read_bytes(), k
+
+
 def test_a_figure_that_cannot_be_drawn_is_said(tmp_path):
     t, angles = _angles()
     worker = FigureWorker()
@@ -153,3 +178,27 @@ def test_the_command_says_which_figure_it_could_not_draw(tmp_path, monkeypatch, 
     err = capsys.readouterr().err
     assert rc != 0 and "cannot draw the angles figure: OSError: disk full" in err, err
     assert (tmp_path / "angles.csv").exists() and (tmp_path / "summary.json").exists()
+
+
+def test_a_session_draws_its_figures_on_two_processes(tmp_path, monkeypatch):
+    """`gojax solve` with at least MANY_FIGURES trial x model results starts a second figure
+    process, and every result folder gets its figure."""
+    import shutil
+
+    from conftest import shared_data
+    from gojax.cli import _solve
+    from gojax.cli._main import main
+
+    folder = shared_data("opensim_gait2354_subject01")
+    for name in ("a", "b"):
+        shutil.copy(folder / "subject01_walk1.trc", tmp_path / f"{name}.trc")
+    added = []
+    monkeypatch.setattr(FigurePool, "add_process", lambda self, add=FigurePool.add_process: added.append(add(self)))
+    assert _solve.MANY_FIGURES <= 4
+    rc = main(
+        ["solve", str(folder / "subject01_static.trc"), str(tmp_path / "a.trc"), str(tmp_path / "b.trc"),
+         "--model", "SSS,USS", "--side", "right", "--out", str(tmp_path / "out"), "--quiet"]
+    )  # fmt: skip
+    assert rc == 0 and len(added) == 1
+    figures = sorted(p.relative_to(tmp_path / "out").as_posix() for p in (tmp_path / "out").rglob("angles.png"))
+    assert figures == ["a/SSS/angles.png", "a/USS/angles.png", "b/SSS/angles.png", "b/USS/angles.png"], figures

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FigureWorker", "plot_panels", "frame_ranges", "ANGLE_LAYOUTS"]
+__all__ = ["FigureWorker", "FigurePool", "plot_panels", "frame_ranges", "ANGLE_LAYOUTS"]
 
 
 def frame_ranges(frames) -> list:
@@ -295,6 +295,55 @@ class FigureWorker:
         """Wait for every figure saved; ``{path: message}`` of those that could not be drawn or written."""
         self._collect(self._stop())
         return dict(self._failed)
+
+
+class FigurePool:
+    """Figure processes (:class:`FigureWorker`), the figures dealt out to them in turn, with the
+    same ``render``, ``save``, ``discard``, ``draw`` and ``close``: a command with many figures
+    (a session of trials x models) draws them on more than one core. Each process costs its
+    start (matplotlib's import, its panels: about 1 s of a core), so one more is worth it only
+    for many figures (:meth:`add_process`)."""
+
+    def __init__(self, prepare=(), processes: int = 1):
+        self._prepare = list(prepare)
+        self._workers = [FigureWorker(self._prepare) for _ in range(max(1, int(processes)))]
+        self._turn = 0
+
+    @classmethod
+    def for_angles(cls, bilateral: bool) -> FigurePool:
+        """One process for titled angles figures of both limbs (``bilateral``) or of one, their
+        panels prepared (those of ``gojax solve``)."""
+        return cls(prepare=[(*ANGLE_LAYOUTS[bool(bilateral)], True)])
+
+    @property
+    def processes(self) -> int:
+        return len(self._workers)
+
+    def add_process(self) -> None:
+        """Start one more process (its panels prepared as the first's)."""
+        self._workers.append(FigureWorker(self._prepare))
+
+    def render(self, time, rows, curves, title, size) -> tuple[int, int]:
+        """:meth:`FigureWorker.render` on the next process in turn; the ticket says which."""
+        k = self._turn % len(self._workers)
+        self._turn += 1
+        return k, self._workers[k].render(time, rows, curves, title, size)
+
+    def save(self, ticket: tuple[int, int], path) -> None:
+        self._workers[ticket[0]].save(ticket[1], path)
+
+    def discard(self, ticket: tuple[int, int]) -> None:
+        self._workers[ticket[0]].discard(ticket[1])
+
+    def draw(self, path, time, rows, curves, title, size) -> None:
+        self.save(self.render(time, rows, curves, title, size), path)
+
+    def close(self) -> dict:
+        """Wait for every figure saved; ``{path: message}`` of those that could not be drawn or written."""
+        failed = {}
+        for w in self._workers:
+            failed.update(w.close())
+        return failed
 
 
 def _serve() -> None:

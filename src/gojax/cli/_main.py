@@ -172,9 +172,9 @@ def console_main() -> int:
     if args.command == "solve" and not args.no_plot:
         # the process that draws the angles figures, started before JAX is imported (its own
         # matplotlib import and its panels overlap this one's JAX import): see gojax solve
-        from .._drawing import FigureWorker
+        from .._drawing import FigurePool
 
-        args.figure_worker = FigureWorker.for_angles(args.side == "both")
+        args.figure_worker = FigurePool.for_angles(args.side == "both")
     from .._config import configure
 
     cache = os.environ.get("GOJAX_CACHE_DIR", None) != ""

@@ -140,16 +140,22 @@ def _solve_batch(args) -> int:
     # panels built at once for the limbs asked for (both, unless a side is given).
     figures = getattr(args, "figure_worker", None)
     if figures is None and not args.no_plot:
-        from .._drawing import FigureWorker
+        from .._drawing import FigurePool
 
-        figures = FigureWorker.for_angles(getattr(args, "side", "both") == "both")
+        figures = FigurePool.for_angles(getattr(args, "side", "both") == "both")
     preload = _Preload(args)
+    if figures is not None and len(args.trials) * max(1, len(preload.models)) >= MANY_FIGURES:
+        figures.add_process()  # a session: its figures on a second process too
     try:
         return _solve_all(args, figures)
     finally:
         preload.stop()
         if figures is not None:
             figures.close()  # after an error: every figure sent is finished before the command ends
+
+
+#: Figures from which ``gojax solve`` draws on two processes instead of one (each costs its start).
+MANY_FIGURES = 4
 
 
 class _Preload:
@@ -167,8 +173,9 @@ class _Preload:
         from ..solver import main_program_labels
 
         models = list(JOINT_MODELS) if args.model.strip().lower() == "all" else _model_names(args.model)
+        self.models = [m for m in models if m in JOINT_MODELS]
         sides = (args.side,) if args.side in ("right", "left") else ("right", "left")
-        self._labels = main_program_labels([{s: m for s in sides} for m in models if m in JOINT_MODELS])
+        self._labels = main_program_labels([{s: m for s in sides} for m in self.models])
         self._stopped = threading.Event()
         self._thread = threading.Thread(target=self._run, name="gojax-preload", daemon=True)
         self._thread.start()
