@@ -4,8 +4,7 @@ drawn in the command's own process, and a figure that cannot be drawn is said, n
 import numpy as np
 import pytest
 
-from gojax._drawing import FigurePool
-from gojax.data import FigureWorker, plot_bilateral_angles
+from gojax.data import FigurePool, FigureWorker, plot_bilateral_angles
 from gojax.data._figures import angle_panels
 
 

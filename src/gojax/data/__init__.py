@@ -25,7 +25,7 @@ header cannot be read or unknown length units are errors, not warnings.
 from .._errors import TrialFileError
 from ._axes import AxesGuess, detect_axes, to_standard_frame
 from ._events import detect_heel_strikes
-from ._figures import SIDE_COLOURS, FigureWorker, plot_bilateral_angles
+from ._figures import SIDE_COLOURS, FigurePool, FigureWorker, plot_bilateral_angles
 from ._files import FORCE_EXTENSIONS, TRIAL_EXTENSIONS
 from ._forces import COP_MIN_FORCE_N, ForcePlate, load_force_plates
 from ._load import load_trial
@@ -60,6 +60,7 @@ __all__ = [
     "TRIAL_EXTENSIONS",
     "AxesGuess",
     "FigureWorker",
+    "FigurePool",
     "ForcePlate",
     "SubjectMeasurements",
     "Trial",

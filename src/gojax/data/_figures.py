@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .._drawing import ANGLE_LAYOUTS, FigureWorker, plot_panels
+from .._drawing import ANGLE_LAYOUTS, FigurePool, FigureWorker, plot_panels
 from ..kinematics import PELVIS_ANGLE_NAMES
 
-__all__ = ["SIDE_COLOURS", "plot_angles", "plot_bilateral_angles", "angle_panels", "FigureWorker"]
+__all__ = ["SIDE_COLOURS", "plot_angles", "plot_bilateral_angles", "angle_panels", "FigureWorker", "FigurePool"]
 
 
 def plot_angles(path, time, angles: dict, title: str = "", label: str = "gojax") -> Path:
