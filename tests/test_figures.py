@@ -4,6 +4,7 @@ drawn in the command's own process, and a figure that cannot be drawn is said, n
 import numpy as np
 import pytest
 
+from gojax._drawing import ANGLE_LAYOUTS
 from gojax.data import FigurePool, FigureWorker, plot_bilateral_angles
 from gojax.data._figures import angle_panels
 
@@ -94,7 +95,7 @@ def test_a_figure_rendered_before_its_folder_exists_is_saved_into_it(tmp_path):
     t, angles = _angles()
     panels = angle_panels(angles, True, "trial: PPS", "gojax PPS")
     here = plot_bilateral_angles(tmp_path / "here.png", t, angles, title="trial: PPS", label="gojax PPS")
-    worker = FigureWorker.for_angles(True)
+    worker = FigureWorker(prepare=[(*ANGLE_LAYOUTS[True], True)])
     kept, dropped = worker.render(t, *panels), worker.render(t, *panels)
     folder = tmp_path / "results"
     folder.mkdir()  # after the figures were sent

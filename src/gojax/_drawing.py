@@ -204,12 +204,6 @@ class FigureWorker:
         for rows, size, titled in prepare:
             self._send(("prepare", (tuple(rows), tuple(size), bool(titled))))
 
-    @classmethod
-    def for_angles(cls, bilateral: bool) -> FigureWorker:
-        """A worker for titled angles figures of both limbs (``bilateral``) or of one, their panels
-        prepared (those of ``gojax solve``)."""
-        return cls(prepare=[(*ANGLE_LAYOUTS[bool(bilateral)], True)])
-
     def _send(self, message) -> bool:
         """Send ``message`` to the process; False when it is not running (any more)."""
         if self._proc is None:
@@ -304,9 +298,10 @@ class FigurePool:
     start (matplotlib's import, its panels: about 1 s of a core), so one more is worth it only
     for many figures (:meth:`add_process`)."""
 
-    def __init__(self, prepare=(), processes: int = 1):
+    def __init__(self, prepare=()):
+        """One process (:meth:`add_process` for more); ``prepare`` as for :class:`FigureWorker`."""
         self._prepare = list(prepare)
-        self._workers = [FigureWorker(self._prepare) for _ in range(max(1, int(processes)))]
+        self._workers = [FigureWorker(self._prepare)]
         self._turn = 0
 
     @classmethod

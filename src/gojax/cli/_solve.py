@@ -172,8 +172,7 @@ class _Preload:
         from ..model import JOINT_MODELS
         from ..solver import main_program_labels
 
-        models = list(JOINT_MODELS) if args.model.strip().lower() == "all" else _model_names(args.model)
-        self.models = [m for m in models if m in JOINT_MODELS]
+        self.models = [m for m in _model_names(args.model) if m in JOINT_MODELS]
         sides = (args.side,) if args.side in ("right", "left") else ("right", "left")
         self._labels = main_program_labels([{s: m for s in sides} for m in self.models])
         self._stopped = threading.Event()
@@ -198,7 +197,12 @@ class _Preload:
 
 
 def _model_names(option: str) -> list[str]:
-    """The joint models of ``--model``, as written (upper case); ``all`` is the caller's."""
+    """The joint models of ``--model``: the seven for ``all``, else as written (upper case,
+    unchecked)."""
+    if option.strip().lower() == "all":
+        from ..model import JOINT_MODELS
+
+        return list(JOINT_MODELS)
     return [m.strip().upper() for m in option.split(",") if m.strip()]
 
 
@@ -206,14 +210,12 @@ def _solve_all(args, figures) -> int:
     from .._config import version
     from ..data import angles_figure, mask_unconverged, summarise
     from ..kinematics import joint_kinematics
-    from ..model import JOINT_MODELS, parse_joint_model
+    from ..model import parse_joint_model
     from ..solver import IMPLAUSIBLE
     from ..solver import solve as solve_trial
     from ..subject import SubjectError, calibrate_limbs, calibrate_static, check_fit, check_trial, load_standard
 
     models = _model_names(args.model)
-    if args.model.strip().lower() == "all":
-        models = list(JOINT_MODELS)
     if not models:
         raise CommandLineError(
             f"--model {args.model!r} names no joint model; give one (e.g. --model PPS), a comma-separated "

@@ -335,7 +335,7 @@ def _figure_titles(model, trial) -> dict:
 
 def angles_figure(model, trial, sol, kin=None) -> tuple:
     """``(time, rows, curves, title, size)``: what the ``angles.png`` of
-    :func:`write_trial_outputs` draws, for a :class:`~gojax.data.FigureWorker` (``draw(path, *this)``);
+    :func:`write_trial_outputs` draws, for a :class:`~gojax.data.FigureWorker` (``render(*this)``);
     ``sol`` and ``kin`` as for :func:`write_trial_outputs`."""
     sol = mask_unconverged(sol)
     if kin is None:

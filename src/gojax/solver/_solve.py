@@ -97,14 +97,14 @@ def _solve_program(static, dynamic) -> tuple:
     return tuple(getattr(sol, f) for f in _SOLUTION_ARRAYS)
 
 
-def _solve_chunk(model: Model, solver: Solver, markers, q_init, sharding) -> Solution:
+def _solve_chunk(model: Model, solver: Solver, markers, q_init, sharding, label: str | None = None) -> Solution:
     """:func:`solve_arrays` on concrete arrays; on one device, by a program of the program
     cache (:func:`gojax.solver.run_program`: no tracing when it was compiled before, in this
-    process or, with the persistent cache on, in an earlier one)."""
+    process or, with the persistent cache on, in an earlier one), noted under ``label``
+    (:func:`program_label`, made once by the caller for all its chunks)."""
     if sharding is not None:
         return solve_arrays(model, solver, jax.device_put(jnp.asarray(markers), sharding), q_init)
     arrays, static = eqx.partition(model, eqx.is_array)
-    label = program_label(model.joint_models, solver, markers.shape[0], q_init is not None)
     out = run_program("solve", _solve_program, (static, solver), (arrays, markers, q_init), label=label)
     return Solution(**dict(zip(_SOLUTION_ARRAYS, out)))
 
@@ -146,10 +146,11 @@ def _concrete(
     the frames that need them (``starts``: the first frame of each trial in ``markers``).
     Returns the solution and the number of frames the fallback re-solved."""
     main = _main_settings(solver)
+    label = program_label(model.joint_models, main, chunk, q_init is not None)  # once: it reads every joint
     parts = []
     for a in range(0, markers.shape[0], chunk):  # dispatched asynchronously, one after the other
         q = None if q_init is None else q_init[a : a + chunk]
-        parts.append(_solve_chunk(model, main, markers[a : a + chunk], q, sharding))
+        parts.append(_solve_chunk(model, main, markers[a : a + chunk], q, sharding, label))
     return _fallback(model, solver, _join(parts, sharding is None), markers, q_init, starts)
 
 
@@ -219,10 +220,11 @@ def _fallback_round(model, solver: Solver, sol: Solution, markers, q_init, need,
     q_own = np.full(q_sol[pad].shape, np.nan) if q_init is None else np.asarray(q_init)[pad]
     q_start = np.where((near >= 0)[:, None, None], q_sol[np.maximum(near, 0)], q_own)
     rest = _fallback_settings(solver)
+    label = program_label(model.joint_models, rest, FALLBACK_CHUNK, True)
     parts = []
     for a in range(0, pad.size, FALLBACK_CHUNK):
         rows = slice(a, a + FALLBACK_CHUNK)
-        parts.append(_solve_chunk(model, rest, markers[pad[rows]], q_start[rows], None))
+        parts.append(_solve_chunk(model, rest, markers[pad[rows]], q_start[rows], None, label))
     host = isinstance(sol.q, np.ndarray)
     slow = _join(parts, host)
     k, idx = need.size, need if host else jnp.asarray(need)
@@ -385,7 +387,8 @@ def warm_up(model: Model, solver: Solver | None = None, *, fallback: bool = True
         t0 = time.perf_counter()
         missing = np.full((frames, model.n_markers, 3), np.nan)
         q_init = np.full((frames, model.n_segments, 12), np.nan) if name == "fallback" else None
-        jax.block_until_ready(_solve_chunk(model, settings, missing, q_init, None).q)
+        label = program_label(model.joint_models, settings, frames, q_init is not None)
+        jax.block_until_ready(_solve_chunk(model, settings, missing, q_init, None, label).q)
         seconds[name] = time.perf_counter() - t0
     return seconds
 
