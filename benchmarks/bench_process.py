@@ -27,7 +27,10 @@ process, from ``wait4``'s rusage). The processes, all on ``../shared/data/opensi
 * **session** of ``--session-trials`` (10) copies of the walk (``t01.trc``, ... in a temporary
   folder, since gojax writes one sub-folder per trial): one ``gojax solve STATIC t01.trc ...
   --model all`` process (``--session-models``), warm cache, against one OpenSim process that runs
-  the IK tool on one setup file per trial, one after the other (OpenSim has one model).
+  the IK tool on one setup file per trial, one after the other (OpenSim has one model). Unless
+  ``--no-plot`` is given, the session runs a second time with ``--no-plot``: the outputs that
+  OpenSim's tool writes too (motions and fit, no figures; with them, gojax draws one angles
+  figure per trial and model, 70 PNGs, in figure processes beside the solving).
 
 The warm runs of OpenSim and gojax are interleaved (one of each, ``--repeats`` times), so that a
 change in the machine's load falls on both. The exit status of every process is recorded: gojax
@@ -38,7 +41,8 @@ back from its outputs (gojax's ``summary.json`` files, OpenSim's .mot).
 
 Acceptance figures (issue 15): warm, one trial, gojax SSS and PPS as a ratio to OpenSim
 (target <= 2.5); cold, one trial, SSS <= 5 s and PPS <= 8 s; warm session, gojax less time than
-OpenSim. Writes ``benchmarks/results/process.json`` and ``process.md`` (or ``--out DIR``).
+OpenSim (with the figures, and with ``--no-plot``). Writes ``benchmarks/results/process.json``
+and ``process.md`` (or ``--out DIR``).
 Skips with a message when the shared data are absent; without ``opensim`` (it is probed in a
 child process) it prints the gojax figures only.
 """
@@ -66,6 +70,8 @@ GOJAX_OK, GOJAX_PARTIAL = 0, 3
 #: the issue's targets
 TARGET_WARM_RATIO = 2.5
 TARGET_COLD_S = {"SSS": 5.0, "PPS": 8.0}
+#: the session again with --no-plot: the outputs OpenSim's tool writes too (motions, no figures)
+SESSION_NO_PLOT = "gojax session warm no-plot"
 
 OPENSIM_CHILD = """\
 import sys
@@ -309,9 +315,9 @@ def build_cases(args, data: Path, work: Path, env: dict, opensim: bool) -> dict:
         trials.append(t)
     cases = {}
 
-    def gojax_case(name, files, model, cache, n_models, n_trials):
+    def gojax_case(name, files, model, cache, n_models, n_trials, flags=()):
         out = work / "out" / name.replace(" ", "_").replace(",", "_")
-        cmd = [*gojax, "solve", str(static), *map(str, files), "--model", model, "--out", str(out), *extra]
+        cmd = [*gojax, "solve", str(static), *map(str, files), "--model", model, "--out", str(out), *extra, *flags]
         return Case(
             name,
             "gojax",
@@ -336,6 +342,10 @@ def build_cases(args, data: Path, work: Path, env: dict, opensim: bool) -> dict:
         cases["gojax session warm"] = gojax_case(
             "gojax session warm", trials, args.session_models, "warm", n, len(trials)
         )
+        if not args.no_plot:  # the outputs OpenSim writes too (motions, no figures)
+            cases[SESSION_NO_PLOT] = gojax_case(
+                SESSION_NO_PLOT, trials, args.session_models, "warm", n, len(trials), ["--no-plot"]
+            )
     if opensim:
         for name, files in (("opensim", [walk]), ("opensim session", trials if args.session_trials else [])):
             if not files:
@@ -428,13 +438,15 @@ def acceptance(rows: dict, args) -> list[dict]:
                 "met": None if g is None or target is None else g <= target,
             }
         )
-    if "gojax session warm" in rows:
-        g, o = med.get("gojax session warm"), med.get("opensim session")
+    for name, what in (("gojax session warm", ""), (SESSION_NO_PLOT, ", --no-plot")):
+        if name not in rows:
+            continue
+        g, o = med.get(name), med.get("opensim session")
         n_models = len(session_models(args))
         ratio = g / o if g is not None and o else None
         out.append(
             {
-                "figure": f"warm session, {args.session_trials} trials × {n_models} models: gojax ÷ OpenSim (1 model)",
+                "figure": f"warm session{what}, {args.session_trials} trials × {n_models} models: gojax ÷ OpenSim (1 model)",
                 "measured": ratio,
                 "unit": "x",
                 "target": "< 1",
