@@ -146,13 +146,12 @@ def _axes(Rp, Rd, is_ankle: bool):
     """The JCS axes ``(e1, e2, e3)`` of :func:`joint_axes` from the rotations of the proximal
     (Bwu) and distal frames (columns: X, Y, Z), in whichever frame both are expressed. The one
     place where the axes are defined."""
-    xp = namespace(Rp, Rd)
     e1 = Rp[..., :, 2]
     if is_ankle:
         e3 = Rd[..., :, 0]
-        return e1, _unit(xp.cross(e1, e3)), e3
+        return e1, _unit(natural.cross(e1, e3)), e3
     e3 = Rd[..., :, 1]
-    return e1, _unit(xp.cross(e3, e1)), e3
+    return e1, _unit(natural.cross(e3, e1)), e3
 
 
 def _distal_kind(model: Model, j) -> str:
