@@ -1,5 +1,6 @@
 """Natural coordinates and segment frames against closed-form and independent constructions."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -107,3 +108,14 @@ def test_b_matrices_orthogonal_segment_are_simple():
         )
     with pytest.raises(ValueError, match="unknown frame kind"):
         frames.b_matrix(0.4, 1.0, 1.0, 1.0, "vw")
+
+
+def test_cross_is_numpys_cross_to_the_bit_and_broadcasts(rng):
+    """The element-wise cross product (segment frames, angles, JCS axes) gives np.cross's bits on
+    numpy arrays, broadcasts as it does, and is JAX's to rounding under jit."""
+    a, b = rng.normal(size=(7, 5, 3)), rng.normal(size=(5, 3))
+    np.testing.assert_array_equal(natural.cross(a, b), np.cross(a, b))
+    got = np.asarray(jax.jit(natural.cross)(jnp.asarray(a), jnp.asarray(b)))
+    np.testing.assert_allclose(got, np.cross(a, b), rtol=0, atol=1e-15)
+    A = rng.normal(size=(20, 3, 3)) + 3 * np.eye(3)
+    np.testing.assert_allclose(natural.inverse3(A), np.linalg.inv(A), rtol=0, atol=1e-12)
