@@ -382,7 +382,9 @@ def write_trial_outputs(
                 f"{_fmt(rms[k], 3)},{int(vis[k])}\n"
             )
     paths["frames.csv"] = out / "frames.csv"
-    np.savez_compressed(
+    # not compressed: float64 coordinates shrink by 6 % under zlib, which took 4.7 ms instead of
+    # 0.3 ms for a trial of 151 frames with both limbs (np.load reads either)
+    np.savez(
         out / "q.npz",
         q=np.asarray(sol.q),
         time=time,

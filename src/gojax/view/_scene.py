@@ -301,7 +301,9 @@ def write_scene(
     scene = build_scene(model, trial, sol, calibration=calibration, summary=summary, title=title, kinematics=kinematics)
     path = Path(folder) / SCENE_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, __meta__=np.array(json.dumps(scene.meta)), **scene.arrays)
+    # not compressed: the scene's float64 arrays shrink by 13 % under zlib, which took 12.7 ms
+    # instead of 1.0 ms for a trial of 151 frames with both limbs (70 scenes in a 10 x 7 session)
+    np.savez(path, __meta__=np.array(json.dumps(scene.meta)), **scene.arrays)
     return path
 
 
