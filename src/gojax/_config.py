@@ -67,19 +67,14 @@ def configure(
     Flags that go into ``XLA_FLAGS`` take effect only when called before JAX's first
     computation in the process.
     """
-    flags = os.environ.get("XLA_FLAGS", "")
-    if single_thread_eigen and "xla_cpu_multi_thread_eigen" not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_cpu_multi_thread_eigen=false".strip()
-    flags = os.environ.get("XLA_FLAGS", "")
-    if quick_compile and "xla_cpu_use_fusion_emitters" not in flags and _jaxlib_at_least(0, 10):
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_cpu_use_fusion_emitters=false".strip()
-    flags = os.environ.get("XLA_FLAGS", "")
-    if not ynnpack_fusions and "xla_cpu_experimental_ynn_fusion_type" not in flags and _jaxlib_at_least(0, 10, 2):
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_cpu_experimental_ynn_fusion_type=".strip()
+    if single_thread_eigen:
+        _add_xla_flag("xla_cpu_multi_thread_eigen", "false")
+    if quick_compile and _jaxlib_at_least(0, 10):
+        _add_xla_flag("xla_cpu_use_fusion_emitters", "false")
+    if not ynnpack_fusions and _jaxlib_at_least(0, 10, 2):
+        _add_xla_flag("xla_cpu_experimental_ynn_fusion_type", "")
     if cpu_devices is not None:
-        flags = os.environ.get("XLA_FLAGS", "")
-        if "xla_force_host_platform_device_count" not in flags:
-            os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={int(cpu_devices)}".strip()
+        _add_xla_flag("xla_force_host_platform_device_count", str(int(cpu_devices)))
     import jax
 
     if x64:
@@ -89,6 +84,13 @@ def configure(
 
         return enable_compilation_cache(None if cache is True else cache)
     return None
+
+
+def _add_xla_flag(name: str, value: str) -> None:
+    """Append ``--name=value`` to ``XLA_FLAGS``, unless the user's flags name it already."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if name not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --{name}={value}".strip()
 
 
 def _jaxlib_at_least(major: int, minor: int, patch: int = 0) -> bool:

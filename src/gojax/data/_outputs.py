@@ -155,11 +155,10 @@ def write_csv(path, time, columns: dict, digits: int = 6) -> Path:
     path = Path(path)
     names = list(columns)
     data = np.column_stack([np.asarray(time, float)] + [np.asarray(columns[n], float) for n in names])
-    specs = [".6f"] + [f".{digits}f"] * len(names)  # the time to the microsecond
     with path.open("w", encoding="utf-8", newline="") as f:
         f.write(",".join(["time"] + names) + "\n")
         for row in data.tolist():  # Python floats: formatted three times as fast as numpy's
-            f.write(",".join("" if not math.isfinite(x) else format(x, s) for x, s in zip(row, specs)) + "\n")
+            f.write(",".join([_fmt(row[0], 6)] + [_fmt(x, digits) for x in row[1:]]) + "\n")  # time to the µs
     return path
 
 
