@@ -98,9 +98,9 @@ else:
 
 
 def test_warm_up_compiles_the_programs_that_solve_then_loads(tmp_path):
-    """``gojax warmup``'s function stores the main and the fallback program of a joint model; a
-    later process's ``gj.solve`` of another trial of that joint model finds both (no new entry), the
-    fallback one (LAPACK factorisations inside) included when frames need it."""
+    """``gojax warmup``'s function stores the main program of a joint model and one program per
+    fallback method; a later process's ``gj.solve`` of another trial of that joint model finds them
+    (no new entry), the fallback ones (LAPACK factorisations inside) included when frames need them."""
     import subprocess
     import sys
 
@@ -114,12 +114,12 @@ def test_warm_up_compiles_the_programs_that_solve_then_loads(tmp_path):
         return out.stdout, sorted(p.name for p in (cache / "gojax-programs").glob("*.bin"))
 
     _, warmed = run("warm")
-    assert len(warmed) == 2
+    assert len(warmed) == 1 + len(gj.Solver().fallback)  # the main program and one per fallback method
     _, after = run("plain")
     assert after == warmed  # the main program was the warmed one
     out, after_hard = run("hard")  # two steps only: most frames go to the fallback
     assert int(out.split("fallback_frames")[1]) > 0
-    assert len(after_hard) == 3 and set(warmed) <= set(after_hard)  # a new main program; the fallback one reused
+    assert len(after_hard) == len(warmed) + 1 and set(warmed) <= set(after_hard)  # a new main program; the rest reused
 
 
 def test_warmup_command_refuses_what_it_cannot_do(tmp_path):

@@ -145,6 +145,34 @@ def test_redundant_constraints_fall_back_to_augmented_lagrangian():
     np.testing.assert_allclose(np.asarray(sol.q), np.asarray(plain.q), atol=1e-8)
 
 
+def test_fallback_methods_run_in_turn_give_what_one_chained_program_gives():
+    """Outside jit the fallback methods are separate programs, each run on the frames the one before
+    left, from the same starts; the result is what one program chaining them under ``lax.cond``
+    gives (``solve_arrays``, as inside ``jax.jit``): every frame's q, result code, steps and
+    multipliers, with a first method that converges on some frames only."""
+    import dataclasses
+
+    from gojax.solver import _solve
+
+    model, trial, _ = gj.synthetic.walking_trial(joints="UHS", n_frames=32, noise_mm=2.0, sta_mm=10.0, seed=5)
+    markers = np.asarray(trial.select(model.marker_labels))
+    sol = jax.tree_util.tree_map(np.asarray, gj.solve(model, markers))
+    need, near = np.arange(0, 32, 2), np.arange(1, 32, 2)  # 16 frames, each from its neighbour's solution
+    solver = gj.Solver(fallback=(gj.KKTNewton(max_steps=4), gj.AugmentedLagrangian()))  # 4: some frames converge
+    chained = dataclasses.replace(solver, method=solver.fallback[0], fallback=solver.fallback[1:])
+    ref = _solve._solve_chunk(model, chained, markers[need], sol.q[near], None)
+    first = _solve._solve_chunk(model, _solve._fallback_settings(solver, model)[0], markers[need], sol.q[near], None)
+    left = np.asarray(first.result) != SUCCESS
+    assert 0 < left.sum() < need.size, np.asarray(first.result)  # both methods have frames to solve
+    out = _solve._fallback_round(model, solver, sol, markers, None, need, near)
+    assert bool(np.all(out.converged))
+    np.testing.assert_array_equal(np.asarray(out.result)[need], np.asarray(ref.result))
+    np.testing.assert_array_equal(np.asarray(out.steps)[need], sol.steps[need] + np.asarray(ref.steps))
+    np.testing.assert_allclose(np.asarray(out.q)[need], np.asarray(ref.q), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(out.multipliers)[need], np.asarray(ref.multipliers), rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(out.q)[near], sol.q[near])  # the other frames untouched
+
+
 def test_missing_markers_get_zero_weight_and_are_reported():
     model, trial, truth = gj.synthetic.walking_trial(joints="SHS", n_frames=40)
     markers = trial.select(model.marker_labels).copy()

@@ -12,10 +12,10 @@
    length and marker set share one compiled program per joint model, kept by the program
    cache (:func:`gojax.solver.run_program`: traced once per process, and with the
    persistent cache on, loaded by later processes instead of traced; :func:`warm_up`);
-4. the fast method on every frame and, outside ``jax.jit``, the fallback methods compiled
-   and run only on the frames that need them, each started from the solution of the
-   nearest converged frame of its trial (inside ``jax.jit``, under ``lax.cond``, from the
-   frame's own start);
+4. the fast method on every frame and, outside ``jax.jit``, the fallback methods, each a
+   program compiled and run only on the frames the methods before it left, each frame
+   started from the solution of the nearest converged frame of its trial (inside
+   ``jax.jit``, under ``lax.cond``, from the frame's own start);
 5. a :class:`Solution` with per-frame result codes and its :class:`Timing`.
 
 The same function solves a list of trials (one model, or one per trial): the frames of
@@ -132,10 +132,14 @@ def _main_settings(solver: Solver) -> Solver:
     return dataclasses.replace(solver, fallback=())
 
 
-def _fallback_settings(solver: Solver) -> Solver:
-    """The settings of the fallback program: the first fallback method as the method, the
-    others as its fallbacks (in the same program, under ``lax.cond``)."""
-    return dataclasses.replace(solver, method=solver.fallback[0], fallback=solver.fallback[1:])
+def _fallback_settings(solver: Solver, model: Model, started: bool = True) -> list[Solver]:
+    """The settings of the fallback programs of ``model``, one per fallback method, run in turn on
+    the frames the previous ones left (outside ``jax.jit``; a method whose frames all converged
+    before it is neither compiled nor run). ``started``: every frame has a start (a converged
+    neighbour's solution, or ``q_init``), so no frame takes the spherical first stage, which is
+    then left out of the program (for a parallel mechanism, about 40 % of its compilation)."""
+    staged = "never" if started or not is_staged(model, solver) else solver.staged
+    return [dataclasses.replace(solver, method=m, fallback=(), staged=staged) for m in solver.fallback]
 
 
 def _concrete(
@@ -212,40 +216,60 @@ def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init,
 
 def _fallback_round(model, solver: Solver, sol: Solution, markers, q_init, need, near) -> Solution:
     """The fallback methods on the frames ``need``, each started from the solution of frame
-    ``near`` (-1: from ``q_init``, or its own guess), merged into ``sol``."""
-    # the frames that need it, padded to a multiple of the chunk by repeating one
-    extra = -need.size % FALLBACK_CHUNK
-    pad, near = np.concatenate([need, np.full(extra, need[0])]), np.concatenate([near, np.full(extra, near[0])])
+    ``near`` (-1: from ``q_init``, or its own guess), merged into ``sol``: the first method on
+    every frame, each next one on the frames still not converged, from the same start (its
+    steps added), as :func:`solve_arrays` chains them under ``lax.cond``."""
     q_sol = np.asarray(sol.q)
-    q_own = np.full(q_sol[pad].shape, np.nan) if q_init is None else np.asarray(q_init)[pad]
+    q_own = np.full(q_sol[need].shape, np.nan) if q_init is None else np.asarray(q_init)[need]
     q_start = np.where((near >= 0)[:, None, None], q_sol[np.maximum(near, 0)], q_own)
-    rest = _fallback_settings(solver)
-    label = program_label(model.joint_models, rest, FALLBACK_CHUNK, True)
-    parts = []
-    for a in range(0, pad.size, FALLBACK_CHUNK):
-        rows = slice(a, a + FALLBACK_CHUNK)
-        parts.append(_solve_chunk(model, rest, markers[pad[rows]], q_start[rows], None, label))
+    started = bool(np.all(np.isfinite(q_start)))
+    slow, todo = None, np.arange(need.size)  # positions in ``need`` of the frames still to solve
+    for settings in _fallback_settings(solver, model, started):
+        part = _fallback_chunks(model, settings, markers[need[todo]], q_start[todo])
+        if slow is None:
+            slow = part
+        else:
+            for name in _SOLUTION_ARRAYS:
+                getattr(slow, name)[todo] = getattr(part, name) + (getattr(slow, name)[todo] if name == "steps" else 0)
+        todo = todo[np.asarray(part.result) != SUCCESS]
+        if todo.size == 0:
+            break
     host = isinstance(sol.q, np.ndarray)
-    slow = _join(parts, host)
-    k, idx = need.size, need if host else jnp.asarray(need)
+    idx = need if host else jnp.asarray(need)
 
     def put(a, b):
         if host:
             a = a.copy()
-            a[idx] = b[:k]
+            a[idx] = b
             return a
-        return a.at[idx].set(b[:k])
+        return a.at[idx].set(b)
 
     return Solution(
         q=put(sol.q, slow.q),
         converged=put(sol.converged, slow.converged),
         result=put(sol.result, slow.result),
-        steps=put(sol.steps, sol.steps[idx] + slow.steps[:k]),
+        steps=put(sol.steps, np.asarray(sol.steps)[need] + slow.steps),
         constraint_residual=put(sol.constraint_residual, slow.constraint_residual),
         marker_residual=put(sol.marker_residual, slow.marker_residual),
         multipliers=put(sol.multipliers, slow.multipliers),
-        used_fallback=put(sol.used_fallback, np.ones(k, bool) if host else jnp.ones(k, bool)),
+        used_fallback=put(sol.used_fallback, np.ones(need.size, bool)),
     )
+
+
+def _fallback_chunks(model, settings: Solver, markers, q_start) -> Solution:
+    """One fallback program (``settings``) on ``markers [k, M, 3]`` from ``q_start [k, S, 12]``,
+    :data:`FALLBACK_CHUNK` frames per call (the last call padded by repeating the first frame):
+    the ``k`` frames' solution, numpy arrays (writable)."""
+    k = markers.shape[0]
+    pad = np.concatenate([np.arange(k), np.zeros(-k % FALLBACK_CHUNK, int)])
+    label = program_label(model.joint_models, settings, FALLBACK_CHUNK, True)
+    parts = [
+        _solve_chunk(
+            model, settings, markers[pad[a : a + FALLBACK_CHUNK]], q_start[pad[a : a + FALLBACK_CHUNK]], None, label
+        )
+        for a in range(0, pad.size, FALLBACK_CHUNK)
+    ]
+    return jax.tree_util.tree_map(lambda x: np.array(x[:k]), _join(parts, True))
 
 
 def _cut(sol: Solution, a: int, b: int, order: np.ndarray | None) -> Solution:
@@ -367,26 +391,27 @@ def _solve_marker_arrays(model_list, markers: list, solver: Solver, devices, q_i
 @float64
 def warm_up(model: Model, solver: Solver | None = None, *, fallback: bool = True) -> dict[str, float]:
     """Trace and compile, or load from the caches, the programs :func:`solve` runs for
-    ``model``: its chunk of :attr:`Padding.chunk_frames` frames and, with ``fallback``, the
-    fallback methods' chunk of :data:`FALLBACK_CHUNK` frames (run only on frames the fast
-    method does not converge on). With the persistent cache on
+    ``model``: its chunk of :attr:`Padding.chunk_frames` frames and, with ``fallback``, each
+    fallback method's chunk of :data:`FALLBACK_CHUNK` started frames (run only on frames the
+    methods before it do not converge on). With the persistent cache on
     (:func:`gojax.configure`), later processes then load them: every model of the same joint
     model, side and marker slots shares them, whatever its subject, marker set or trial
     length. The programs run once on frames with every marker missing (nothing is solved).
 
-    Returns the seconds spent on each program (``{"solve": s, "fallback": s}``).
+    Returns the seconds spent on each program (``{"solve": s, "fallback KKTNewton": s, ...}``).
     """
     solver = Solver() if solver is None else solver
     if solver.padding.marker_slots:
         model, _ = padded_model(model, solver.padding.marker_slots)
     chunks = {"solve": (_main_settings(solver), solver.padding.chunk_frames)}
-    if fallback and solver.fallback:
-        chunks["fallback"] = (_fallback_settings(solver), FALLBACK_CHUNK)
+    if fallback:
+        for method, settings in zip(solver.fallback, _fallback_settings(solver, model)):
+            chunks[f"fallback {type(method).__name__}"] = (settings, FALLBACK_CHUNK)
     seconds = {}
     for name, (settings, frames) in chunks.items():
         t0 = time.perf_counter()
         missing = np.full((frames, model.n_markers, 3), np.nan)
-        q_init = np.full((frames, model.n_segments, 12), np.nan) if name == "fallback" else None
+        q_init = np.full((frames, model.n_segments, 12), np.nan) if name != "solve" else None
         label = program_label(model.joint_models, settings, frames, q_init is not None)
         jax.block_until_ready(_solve_chunk(model, settings, missing, q_init, None, label).q)
         seconds[name] = time.perf_counter() - t0
