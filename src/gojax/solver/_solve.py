@@ -228,10 +228,12 @@ def _fallback_round(model, solver: Solver, sol: Solution, markers, q_init, need,
         part = _fallback_chunks(model, settings, markers[need[todo]], q_start[todo])
         if slow is None:
             slow = part
-        else:
+        else:  # this method's results where it ran, the steps of the methods before it added
+            steps_before = slow.steps[todo]
             for name in _SOLUTION_ARRAYS:
-                getattr(slow, name)[todo] = getattr(part, name) + (getattr(slow, name)[todo] if name == "steps" else 0)
-        todo = todo[np.asarray(part.result) != SUCCESS]
+                getattr(slow, name)[todo] = getattr(part, name)
+            slow.steps[todo] += steps_before
+        todo = todo[(part.result != SUCCESS) & (part.result != TOO_FEW_MARKERS)]
         if todo.size == 0:
             break
     host = isinstance(sol.q, np.ndarray)
@@ -405,8 +407,9 @@ def warm_up(model: Model, solver: Solver | None = None, *, fallback: bool = True
         model, _ = padded_model(model, solver.padding.marker_slots)
     chunks = {"solve": (_main_settings(solver), solver.padding.chunk_frames)}
     if fallback:
-        for method, settings in zip(solver.fallback, _fallback_settings(solver, model)):
-            chunks[f"fallback {type(method).__name__}"] = (settings, FALLBACK_CHUNK)
+        for k, (method, settings) in enumerate(zip(solver.fallback, _fallback_settings(solver, model))):
+            name = f"fallback {type(method).__name__}"
+            chunks[name if name not in chunks else f"{name} ({k + 1})"] = (settings, FALLBACK_CHUNK)
     seconds = {}
     for name, (settings, frames) in chunks.items():
         t0 = time.perf_counter()
