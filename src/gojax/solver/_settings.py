@@ -128,9 +128,9 @@ class Solver(eqx.Module):
         method: the method run on every frame (default :class:`RigidSQP`).
         fallback: methods that re-solve, in turn, the frames that the previous ones did not
             converge on (default KKT-Newton, then the augmented Lagrangian; ``()``: none).
-            Outside ``jax.jit`` they are compiled and run only when some frame needs them,
-            and start each frame from the solution of the nearest converged frame of its
-            trial (again, in rounds, as nearer frames converge).
+            Outside ``jax.jit`` each is a program of its own, compiled and run only when some
+            frame reaches it, and starts each frame from the solution of the nearest converged
+            frame of its trial (again, in rounds, as nearer frames converge).
         constraint_tol: a frame converged when ``max |Phi| <=`` this (mixed units: m, m^2,
             unitless; see ``Model.constraint_names``).
         staged: "auto" (default): for a model with a parallel mechanism (P), every frame
