@@ -184,7 +184,8 @@ def nearest_converged(converged: np.ndarray, starts=(0,)) -> np.ndarray:
 
 def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init, starts=(0,)) -> tuple[Solution, int]:
     """Re-solve the frames that ``sol`` did not converge on (and that have markers) with
-    ``solver.fallback``, :data:`FALLBACK_CHUNK` frames per call of one compiled program.
+    ``solver.fallback`` (:func:`_fallback_round`), :data:`FALLBACK_CHUNK` frames per call of
+    each method's compiled program.
 
     Each starts from the solution of the nearest converged frame of its trial (``starts``: the
     first frame of each trial in ``markers``): where the fast method's Gauss-Newton steps do
