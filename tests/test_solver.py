@@ -154,11 +154,21 @@ def test_fallback_methods_run_in_turn_give_what_one_chained_program_gives():
 
     from gojax.solver import _solve
 
-    model, trial, _ = gj.synthetic.walking_trial(joints="UHS", n_frames=32, noise_mm=2.0, sta_mm=10.0, seed=5)
+    model, trial, truth = gj.synthetic.walking_trial(joints="SSS", n_frames=32, noise_mm=2.0, sta_mm=10.0, seed=5)
     markers = np.asarray(trial.select(model.marker_labels))
-    sol = jax.tree_util.tree_map(np.asarray, gj.solve(model, markers))
-    need, near = np.arange(0, 32, 2), np.arange(1, 32, 2)  # 16 frames, each from its neighbour's solution
-    solver = gj.Solver(fallback=(gj.KKTNewton(max_steps=4), gj.AugmentedLagrangian()))  # 4: some frames converge
+    F, C = markers.shape[0], model.n_constraints
+    sol = gj.Solution(  # a solution whose odd frames "converged" on the true poses
+        q=np.asarray(truth.q, float),
+        converged=np.ones(F, bool),
+        result=np.zeros(F, np.int32),
+        steps=np.full(F, 3, np.int32),
+        constraint_residual=np.zeros(F),
+        marker_residual=np.zeros((F, model.n_markers)),
+        multipliers=np.zeros((F, C)),
+        used_fallback=np.zeros(F, bool),
+    )
+    need, near = np.arange(0, F, 2), np.arange(1, F, 2)  # 16 frames, each from its neighbour's pose
+    solver = gj.Solver(fallback=(gj.KKTNewton(max_steps=4), gj.AugmentedLagrangian()))  # 4: some converge
     chained = dataclasses.replace(solver, method=solver.fallback[0], fallback=solver.fallback[1:])
     ref = _solve._solve_chunk(model, chained, markers[need], sol.q[near], None)
     first = _solve._solve_chunk(model, _solve._fallback_settings(solver, model)[0], markers[need], sol.q[near], None)
@@ -171,6 +181,7 @@ def test_fallback_methods_run_in_turn_give_what_one_chained_program_gives():
     np.testing.assert_allclose(np.asarray(out.q)[need], np.asarray(ref.q), rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(out.multipliers)[need], np.asarray(ref.multipliers), rtol=1e-9, atol=1e-12)
     np.testing.assert_array_equal(np.asarray(out.q)[near], sol.q[near])  # the other frames untouched
+    assert bool(np.all(np.asarray(out.used_fallback)[need])) and not bool(np.any(np.asarray(out.used_fallback)[near]))
 
 
 def test_missing_markers_get_zero_weight_and_are_reported():
