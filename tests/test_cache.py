@@ -282,3 +282,42 @@ def test_jaxlib_versions_are_compared_by_number(monkeypatch, installed, answer):
 
     monkeypatch.setattr(importlib.metadata, "version", lambda name: installed)
     assert _jaxlib_at_least(0, 10, 2) is answer
+
+
+def test_exported_programs_are_loaded_one_thread_at_a_time(tmp_path, monkeypatch):
+    """A preload in a second thread and the solve's own load never deserialise or compile exported
+    programs at the same time. With both at once (a preload of the program that another gojax
+    version stored under the label, while the solve loads its own), ``gojax solve`` crashed with a
+    segmentation fault in 3 of 3 tries (jaxlib 0.10.2); here the loading is a stand-in that
+    records how many threads are inside it."""
+    import json
+    import threading
+    import time
+
+    from gojax import _cache
+
+    inside, most, count = [0], [0], threading.Lock()
+
+    def stand_in(exported, lapack):
+        with count:
+            inside[0] += 1
+            most[0] = max(most[0], inside[0])
+        time.sleep(0.3)
+        with count:
+            inside[0] -= 1
+        return lambda *xs: ()
+
+    monkeypatch.setattr(_cache, "program_folder", lambda: tmp_path)
+    monkeypatch.setattr(_cache, "_PROGRAMS", {})
+    monkeypatch.setattr(_cache, "_load", lambda path: ("an exported program", False))
+    monkeypatch.setattr(_cache, "_exported_program", stand_in)
+    (tmp_path / _cache.PROGRAM_INDEX).write_text(json.dumps({"another version's": ["solve", "0" * 64]}))
+    preload = threading.Thread(target=_cache.preload_programs, args=(["another version's"],))
+    own = threading.Thread(target=_cache.run_program, args=("solve", lambda s, d: (), None, (np.zeros(3),)))
+    preload.start()
+    time.sleep(0.05)  # the preload is inside when the solve's load begins
+    own.start()
+    preload.join()
+    own.join()
+    assert len(_cache._PROGRAMS) == 2  # both programs were made
+    assert most[0] == 1

@@ -324,22 +324,32 @@ def _prepare(name: str, fn: Callable, static, treedef, leaves, key: str, label: 
     from jax import export
 
     path = _entry(folder, name, key)
-    t0 = time.perf_counter()
-    loaded = _load(path)
-    if loaded is not None:
-        jax.monitoring.record_event_duration_secs(PROGRAM_LOAD_EVENT, time.perf_counter() - t0)
-        exported, lapack = loaded
-    else:
-        # LAPACK calls (the fallback methods' factorisations) have no cross-version
-        # guarantee; the key holds the exact jaxlib version, so none is needed here
-        everything = [export.DisabledSafetyCheck.custom_call("ALL")]
-        exported = export.export(flat, disabled_checks=everything)(*avals)
-        lapack = "lapack" in exported.mlir_module()
-        _store(path, exported, lapack)
-    if label is not None:
-        _remember(folder, label, name, key)
-    # the program later processes load: one XLA compilation (or a read of JAX's cache)
-    return _exported_program(exported, lapack)
+    with _EXPORT_LOCK:  # one thread at a time exports, deserialises or compiles an exported program
+        t0 = time.perf_counter()
+        loaded = _load(path)
+        if loaded is not None:
+            jax.monitoring.record_event_duration_secs(PROGRAM_LOAD_EVENT, time.perf_counter() - t0)
+            exported, lapack = loaded
+        else:
+            # LAPACK calls (the fallback methods' factorisations) have no cross-version
+            # guarantee; the key holds the exact jaxlib version, so none is needed here
+            everything = [export.DisabledSafetyCheck.custom_call("ALL")]
+            exported = export.export(flat, disabled_checks=everything)(*avals)
+            lapack = "lapack" in exported.mlir_module()
+            _store(path, exported, lapack)
+        if label is not None:
+            _remember(folder, label, name, key)
+        # the program later processes load: one XLA compilation (or a read of JAX's cache)
+        return _exported_program(exported, lapack)
+
+
+#: Held while a thread exports, deserialises or compiles an exported program (:func:`_prepare`,
+#: :func:`preload_programs`). Two threads doing so at once (a preload of a program stored under the
+#: label by another gojax version, while the solve loads its own) crashed the process with a
+#: segmentation fault in each of 3 tries with jaxlib 0.10.2 (and in 7 commands run one after
+#: another, alternating two gojax versions on one cache folder); one at a time, in none of 2 tries
+#: (``tests/test_cache.py`` checks the exclusion). Taken after a key's lock, never before.
+_EXPORT_LOCK = threading.Lock()
 
 
 _KEY_LOCKS: dict[str, threading.Lock] = {}
@@ -398,9 +408,10 @@ def preload_programs(labels) -> list[str]:
         name, key = entry
         with _key_lock(key):
             if key not in _PROGRAMS:
-                loaded = _load(_entry(folder, name, key))
-                if loaded is None:
-                    continue
-                _PROGRAMS[key] = _exported_program(*loaded)
+                with _EXPORT_LOCK:
+                    loaded = _load(_entry(folder, name, key))
+                    if loaded is None:
+                        continue
+                    _PROGRAMS[key] = _exported_program(*loaded)
         ready.append(label)
     return ready
