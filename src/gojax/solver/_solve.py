@@ -137,7 +137,8 @@ def _fallback_settings(solver: Solver, model: Model, started: bool = True) -> li
     the frames the previous ones left (outside ``jax.jit``; a method whose frames all converged
     before it is neither compiled nor run). ``started``: every frame has a start (a converged
     neighbour's solution, or ``q_init``), so no frame takes the spherical first stage, which is
-    then left out of the program (for a parallel mechanism, about 40 % of its compilation)."""
+    then left out of the program (KKT-Newton for one limb with PSS: 4.8 s of compilation
+    instead of 7.4 s)."""
     staged = "never" if started or not is_staged(model, solver) else solver.staged
     return [dataclasses.replace(solver, method=m, fallback=(), staged=staged) for m in solver.fallback]
 
@@ -182,6 +183,11 @@ def nearest_converged(converged: np.ndarray, starts=(0,)) -> np.ndarray:
     return out
 
 
+def _to_resolve(result: np.ndarray) -> np.ndarray:
+    """The frames a fallback method takes on: not converged, and with markers."""
+    return (result != SUCCESS) & (result != TOO_FEW_MARKERS)
+
+
 def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init, starts=(0,)) -> tuple[Solution, int]:
     """Re-solve the frames that ``sol`` did not converge on (and that have markers) with
     ``solver.fallback`` (:func:`_fallback_round`), :data:`FALLBACK_CHUNK` frames per call of
@@ -197,7 +203,7 @@ def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init,
     they started from (a run of hard frames is solved from its ends inwards). Returns the
     solution and the number of frames the fallback re-solved."""
     res = np.asarray(sol.result)
-    need = np.flatnonzero((res != SUCCESS) & (res != TOO_FEW_MARKERS))
+    need = np.flatnonzero(_to_resolve(res))
     if need.size == 0 or not solver.fallback:
         return sol, 0
     used = np.zeros(res.size, bool)
@@ -234,7 +240,7 @@ def _fallback_round(model, solver: Solver, sol: Solution, markers, q_init, need,
             for name in _SOLUTION_ARRAYS:
                 getattr(slow, name)[todo] = getattr(part, name)
             slow.steps[todo] += steps_before
-        todo = todo[(part.result != SUCCESS) & (part.result != TOO_FEW_MARKERS)]
+        todo = todo[_to_resolve(part.result)]
         if todo.size == 0:
             break
     host = isinstance(sol.q, np.ndarray)
