@@ -59,21 +59,25 @@ def add_solver_arguments(p, *, several=False):
 # --------------------------------------------------------------------------- solvers
 
 
-def solver_for(method: str | None = None, batching: str | None = None):
+def solver_for(method: str | None = None, batching: str | None = None, compilation: str = "optimised"):
     """The :class:`gojax.Solver` named by ``method`` (:data:`METHODS`); ``batching`` goes to
-    the per-frame methods (KKT-Newton, augmented Lagrangian: the main one, or auto's fallbacks)."""
+    the per-frame methods (KKT-Newton, augmented Lagrangian: the main one, or auto's fallbacks).
+    ``compilation`` (:attr:`gojax.Solver.compilation`): "optimised" by default, the programs a
+    tiered solve (the default) runs once they have paid for their compilation, which is what a
+    timing after compilation measures; "tiered" for a first call as a user's."""
     import gojax as gj
 
     kw = {} if batching is None else {"batching": batching}
     method = method or "auto"
+    c = {"compilation": compilation}
     if method == "auto":
-        return gj.Solver(fallback=(gj.KKTNewton(**kw), gj.AugmentedLagrangian(**kw))) if kw else gj.Solver()
+        return gj.Solver(fallback=(gj.KKTNewton(**kw), gj.AugmentedLagrangian(**kw)), **c) if kw else gj.Solver(**c)
     if method == "sqp":
-        return gj.Solver(fallback=())
+        return gj.Solver(fallback=(), **c)
     if method == "kkt":
-        return gj.Solver(method=gj.KKTNewton(**kw), fallback=())
+        return gj.Solver(method=gj.KKTNewton(**kw), fallback=(), **c)
     if method == "al":
-        return gj.Solver(method=gj.AugmentedLagrangian(**kw), fallback=())
+        return gj.Solver(method=gj.AugmentedLagrangian(**kw), fallback=(), **c)
     raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
 
 
@@ -94,6 +98,7 @@ def describe_solver(solver) -> dict:
         "solver_batching": getattr(solver.method, "batching", None),
         "solver_fallback": [type(f).__name__ for f in solver.fallback],
         "solver_padding": {"frames": solver.padding.frames, "marker_slots": solver.padding.marker_slots},
+        "solver_compilation": solver.compilation,
     }
 
 

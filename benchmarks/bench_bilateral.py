@@ -7,7 +7,8 @@
 The trial: ``gj.synthetic.walking_trial(joints=MODEL, n_frames=1000, side="both", noise_mm=2,
 sta_mm=10, seed=0)``, the hard case of ``bench_real.py`` with both limbs (the right limb's markers
 are the ``side="right"`` trial's, to the bit; the left limb moves half a gait cycle later, on the
-same pelvis). Three rows, each ``gj.solve`` with the default ``gj.Solver()`` on that same trial:
+same pelvis). Three rows, each ``gj.solve`` with the default ``gj.Solver()`` (its optimised programs:
+``compilation="optimised"``) on that same trial:
 
 * ``single right``: ``gj.synthetic.subject_model(MODEL, "right")`` (4 segments; it takes the right
   limb's and the pelvis's markers, the others are not the model's);
@@ -67,7 +68,7 @@ def measure(args) -> dict:
 
     def caller(name):
         def call():
-            sol = gj.solve(models[name], trial)
+            sol = gj.solve(models[name], trial, gj.Solver(compilation="optimised"))
             timings[name].append(sol.timing)
             return sol
 
@@ -195,7 +196,7 @@ def to_markdown(res) -> str:
     lines = [
         f"### Bilateral benchmark, {res['date'][:10]}",
         "",
-        f"`gj.solve` (default `gj.Solver()`) on {res['trial']['description']}: the {o['model']} model of one limb "
+        f"`gj.solve` (default `gj.Solver()`, its optimised programs) on {res['trial']['description']}: the {o['model']} model of one limb "
         f"and of both limbs on the same markers. One untimed first call per row, then {o['repeats']} timed rounds "
         f"(one call of every row per round). {h.machine_line(res['machine'])}",
         "",

@@ -10,7 +10,11 @@ Each run is a fresh Python process (``_harness.run_worker``) that imports jax an
 (``gj.synthetic.subject_model``, timed apart: for a parallel-mechanism model it compiles a few
 small functions of its own), then calls ``gj.solve`` on the whole trial twice (each blocked
 on). "first solve s" is the first call (tracing, lowering to StableHLO, XLA compilation or a
-cache read, and the solve); "second solve s" the second (the solve alone). The runs, in order:
+cache read, and the solve); "second solve s" the second (the solve alone). The solver is
+``gj.Solver()``'s, tiered (``--compilation``): both calls take its quick program (XLA without
+LLVM's optimisations) while the frames solved stay under ``gojax.solver.TIER_FRAMES``, so the
+second call times the quick program; ``--compilation optimised`` times the optimised one, the
+first call then compiling it. The runs, in order:
 
 1. ``no cache``: the persistent cache disabled (no ``JAX_COMPILATION_CACHE_DIR`` in the
    environment, no cache directory configured); then ``no cache, newer XLA emitters``: the
@@ -99,7 +103,7 @@ def compile_task(spec):
 
     t0 = time.perf_counter()
     model, markers = pb.load_problem(spec)
-    solver = pb.solver_for(spec.get("method"), spec.get("batching"))
+    solver = pb.solver_for(spec.get("method"), spec.get("batching"), spec.get("compilation", "tiered"))
     model_seconds = time.perf_counter() - t0
     model_events, model_durations = dict(events), dict(durations)
     events.clear()
@@ -195,6 +199,13 @@ def main(argv=None):
     add("--no-env-run", action="store_true", help="skip the run configured by environment variables only")
     add("--cache-dir", type=Path, default=None, help="an empty cache folder (default: a temporary one, then removed)")
     add("--keep-cache", action="store_true", help="do not delete the temporary cache directory")
+    add(
+        "--compilation",
+        default="tiered",
+        choices=("tiered", "optimised", "quick"),
+        help="gj.Solver(compilation=...): tiered (the default solver's: the first calls take the quick program), "
+        "optimised or quick",
+    )
     known, _ = p.parse_known_args(argv)
     if known.worker:  # before numpy, jax and gojax are imported: compile_task times their import
         return h.worker_main(known, tasks())
@@ -222,6 +233,7 @@ def main(argv=None):
             "joints": args.model,
             "method": args.method,
             "batching": args.batching,
+            "compilation": args.compilation,
         }
         for name, spec, env in plan(args, base, cache_dir):
             before = cache_listing(cache_dir)

@@ -20,7 +20,7 @@ OpenSim (when ``import opensim`` works; otherwise the script says why and runs t
 
 gojax: the real-data pipeline of ``gojax solve`` (``gj.calibrate_static`` on the static trial
 with the walk's labels, ``Calibration.prepare``, ``gj.solve``), timed per joint model with
-``gj.Solver()`` (or ``--method``); first call (compilation + solve) and the fastest of
+``gj.Solver(compilation="optimised")`` (the default solver's optimised programs; or ``--method``); first call (compilation + solve) and the fastest of
 ``--repeats`` later calls (``_harness.time_call``), results ready. ``gj.solve`` pads a trial's
 frames to a bucket length and every segment's markers to 8 slots, so that trials share
 compiled programs; the same solve without padding

@@ -27,7 +27,8 @@ labels=trial.labels)`` on the file, the trial from ``gj.load_standard`` (as
 ``tests/test_one_path.py``); the protocols, whose lateral-only markers need virtual joint-centre
 markers: ``cal = gj.calibrate_static(static, m, labels=trial.labels, measurements=...)``,
 ``trial = cal.prepare(trial)`` (as ``gojax solve``); then ``gj.solve(model, trial)`` with the
-default ``gj.Solver()``. One untimed first call (tracing, compilation or a program-cache hit),
+default ``gj.Solver()``'s optimised programs (``gj.Solver(compilation="optimised")``: what its
+tiered compilation runs once a program has paid for itself). One untimed first call (tracing, compilation or a program-cache hit),
 then ``--repeats`` timed calls (``_harness.time_call``: ``jax.block_until_ready`` on the result).
 
 Per (trial, model): frames, frames with too few markers, converged (of the frames with markers),
@@ -71,6 +72,7 @@ HARD_SOLVE_MS = 40.0  # the PPS hard synthetic trial (1000 frames), whole-trial 
 HARD_ITERATIONS = 12  # for 99.9 % of its frames
 REAL_MS_PER_FRAME = 0.06  # every real trial, every model
 CONSTRAINT_TOL = 1e-10
+OPTIMISED = gj.Solver(compilation="optimised")  # the timed programs: those a tiered solve runs once they pay
 SYNTHETIC = {"hard": (2.0, 10.0), "easy": (1.0, 5.0)}  # noise mm, artefact mm
 
 #: name -> (folder under ``--data``, static (None: the trial itself), trial, builder, measurement file)
@@ -237,7 +239,7 @@ def run_row(args, case, joints) -> dict:
         timings = []
 
         def call():
-            sol = gj.solve(model, trial)
+            sol = gj.solve(model, trial, OPTIMISED)
             timings.append(sol.timing)
             return sol
 
@@ -400,7 +402,7 @@ def to_markdown(res) -> str:
     lines = [
         f"### Real-trial benchmark, {res['date'][:10]}",
         "",
-        f"`gj.solve(model, trial)` (default `gj.Solver()`) on the shared real trials and synthetic PPS trials "
+        f"`gj.solve(model, trial)` (default `gj.Solver()`, its optimised programs) on the shared real trials and synthetic PPS trials "
         f"({o['frames']} frames, seed {o['seed']}; hard: noise 2 mm, artefact 10 mm; easy: 1 mm, 5 mm), models "
         f"{', '.join(res['models'])}. One untimed first call, then {o['repeats']} timed calls: ms/frame = their median "
         f"(and min) ÷ the trial's frames. {h.machine_line(res['machine'])}",

@@ -298,7 +298,7 @@ def test_exported_programs_are_loaded_one_thread_at_a_time(tmp_path, monkeypatch
 
     inside, most, count = [0], [0], threading.Lock()
 
-    def stand_in(exported, lapack):
+    def stand_in(exported, lapack, quick=False):
         with count:
             inside[0] += 1
             most[0] = max(most[0], inside[0])

@@ -291,3 +291,24 @@ def test_cli_without_static(tmp_path, capsys):
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["side"] == "left" and s["converged_fraction"] == 1.0 and s["marker_rms_mm"] < 20
     assert any("mid-stance" in n for n in s["calibration"]["notes"])
+
+
+def test_one_trial_is_solved_tiered_and_a_session_optimised(files, tmp_path, capsys, monkeypatch):
+    """``gojax solve`` of one trial compiles its solver tiered (quick first: a short trial's solve
+    is a small part of the command); of several trials, optimised at once (a session's solves pay
+    for it). Seen in the calls' own choice (:attr:`gojax.Solver.compilation`)."""
+    from gojax.solver import _solve
+
+    seen = []
+    choose = _solve._quick
+    monkeypatch.setattr(_solve, "_quick", lambda compilation, *a: seen.append(compilation) or choose(compilation, *a))
+    common = ["--model", "SSS", "--markerset", files["mapping"], "--no-plot", "--quiet"]
+    rc, _, err = _run(["solve", files["static"], files["walk"], "--out", tmp_path / "one", *common], capsys)
+    assert rc == 0, err
+    one = set(seen)
+    seen.clear()
+    rc, _, err = _run(
+        ["solve", files["static"], files["walk"], files["walk"], "--out", tmp_path / "two", *common], capsys
+    )
+    assert rc == 0, err
+    assert one == {"tiered"} and set(seen) == {"optimised"}

@@ -168,7 +168,9 @@ def test_fallback_methods_run_in_turn_give_what_one_chained_program_gives():
         used_fallback=np.zeros(F, bool),
     )
     need, near = np.arange(0, F, 2), np.arange(1, F, 2)  # 16 frames, each from its neighbour's pose
-    solver = gj.Solver(fallback=(gj.KKTNewton(max_steps=4), gj.AugmentedLagrangian()))  # 4: some converge
+    # 4: some converge; "optimised": the build of the programs this test calls directly (the
+    # augmented Lagrangian's step counts can differ between a quick and an optimised build)
+    solver = gj.Solver(fallback=(gj.KKTNewton(max_steps=4), gj.AugmentedLagrangian()), compilation="optimised")
     chained = dataclasses.replace(solver, method=solver.fallback[0], fallback=solver.fallback[1:])
     ref = _solve._solve_chunk(model, chained, markers[need], sol.q[near], None)
     first = _solve._solve_chunk(model, _solve._fallback_settings(solver, model)[0], markers[need], sol.q[near], None)

@@ -19,6 +19,12 @@ a program ahead, before it has built the model it needs (:func:`preload_programs
 solve`` does it in a second thread while it reads and calibrates). A program is only ever used
 for the exact key it was stored under.
 
+Each program is compiled at one of two levels (tiered compilation, :mod:`gojax._tiers`): *quick*
+(XLA's CPU backend at LLVM ``-O0``: about 40 % less compile time, a solve 5-6x slower) while few
+frames have been solved with it, and *optimised* (XLA's default) once they would have paid for
+its compilation, or once it is ready (compiled in this process, or stored by an earlier one).
+Both compile the same exported program.
+
 ``benchmarks/bench_compile.py`` and ``benchmarks/bench_process.py`` measure both.
 :func:`enable_compilation_cache` (or :func:`gojax.configure`) turns the disk caches on; the
 ``gojax`` command line uses ``~/.cache/gojax/jax`` unless ``GOJAX_CACHE_DIR`` says otherwise
@@ -42,6 +48,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from . import _tiers
+from ._tiers import QUICK_OPTIONS, TIER_FRAMES, TIERS_INDEX
+
 __all__ = [
     "enable_compilation_cache",
     "default_cache_dir",
@@ -53,6 +62,10 @@ __all__ = [
     "PROGRAM_LOAD_EVENT",
     "PROGRAM_INDEX",
     "preload_programs",
+    "QUICK_OPTIONS",
+    "TIER_FRAMES",
+    "TIERS_INDEX",
+    "use_quick",
 ]
 
 #: The :mod:`jax.monitoring` event of a program loaded from disk (seconds), beside JAX's compile events.
@@ -214,20 +227,22 @@ COMPILER_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
 _options_known = True
 
 
-def _compile(lowered):
-    """``lowered.compile()`` with :data:`COMPILER_OPTIONS` where this jaxlib knows them."""
+def _compile(lowered, quick: bool = False):
+    """``lowered.compile()`` with :data:`COMPILER_OPTIONS` where this jaxlib knows them, and
+    :data:`QUICK_OPTIONS` for a ``quick`` program."""
     global _options_known
+    extra = _tiers.QUICK_OPTIONS if quick else {}
     if _options_known:
         try:
-            return lowered.compile(compiler_options=COMPILER_OPTIONS)
+            return lowered.compile(compiler_options={**COMPILER_OPTIONS, **extra})
         except Exception as e:  # noqa: BLE001 - JaxRuntimeError's module moves between JAX versions
             if "No such compile option" not in str(e):
                 raise
             _options_known = False
-    return lowered.compile()
+    return lowered.compile(compiler_options=extra) if extra else lowered.compile()
 
 
-def _compiled(program, avals, lapack: bool):
+def _compiled(program, avals, lapack: bool, quick: bool = False):
     """``program`` (a :func:`jax.jit` function) lowered for ``avals`` and compiled (or its
     compilation read from JAX's persistent cache). Lowering a call of an exported program sets
     up JAX's CPU LAPACK kernels, whatever the program: that imports scipy, a third of a second
@@ -241,18 +256,18 @@ def _compiled(program, avals, lapack: bool):
         except (ImportError, AttributeError):  # another JAX: its own set-up stays
             lapack = True
     if lapack:
-        return _compile(program.lower(*avals))
+        return _compile(program.lower(*avals), quick)
     _export._ensure_backends_initialized = lambda platforms: None
     try:
-        return _compile(program.lower(*avals))
+        return _compile(program.lower(*avals), quick)
     finally:
         _export._ensure_backends_initialized = setup
 
 
-def _exported_program(exported, lapack: bool):
+def _exported_program(exported, lapack: bool, quick: bool = False):
     """The compiled program of an exported one (:func:`_compiled` of its call, for its own inputs)."""
     avals = [jax.ShapeDtypeStruct(a.shape, a.dtype, weak_type=a.weak_type) for a in exported.in_avals]
-    return _compiled(jax.jit(exported.call), avals, lapack)
+    return _compiled(jax.jit(exported.call), avals, lapack, quick)
 
 
 def _entry(folder: Path, name: str, key: str) -> Path:
@@ -282,7 +297,7 @@ def _prune(folder: Path, max_bytes: int) -> None:
             f.unlink(missing_ok=True)
 
 
-def run_program(name: str, fn: Callable, static, dynamic, *, label: str | None = None) -> tuple:
+def run_program(name: str, fn: Callable, static, dynamic, *, label: str | None = None, quick: bool = False) -> tuple:
     """``fn(static, dynamic)``, traced once per key and kept (see the module docstring).
 
     ``static`` holds everything that is not an array (settings, a model's structure:
@@ -301,26 +316,35 @@ def run_program(name: str, fn: Callable, static, dynamic, *, label: str | None =
     :func:`preload_programs`): the program stored last under a label is the one a later
     process can load ahead. A program that another thread is loading is waited for (the wait
     is counted as :data:`PROGRAM_LOAD_EVENT`), not loaded twice.
+
+    ``quick``: the program compiled quickly (:data:`QUICK_OPTIONS`), unless its optimised one is
+    ready (compiled in this process, or stored by an earlier one: :data:`TIERS_INDEX`); the
+    caller decides by :func:`use_quick`. Both give the same results to rounding.
     """
     leaves, treedef = jax.tree_util.tree_flatten(dynamic)
     key = _program_key(name, static, treedef, leaves)
+    quick = quick and not _tiers.optimised_ready(key, key in _PROGRAMS, program_folder())
+    slot = key + _tiers.QUICK_SLOT if quick else key
     t0 = time.perf_counter()
-    with _key_lock(key):
-        program = _PROGRAMS.get(key)
+    with _key_lock(slot):
+        program = _PROGRAMS.get(slot)
         if program is not None and time.perf_counter() - t0 > 1e-3:  # prepared by another thread meanwhile
             jax.monitoring.record_event_duration_secs(PROGRAM_LOAD_EVENT, time.perf_counter() - t0)
         if program is None:
-            program = _PROGRAMS[key] = _prepare(name, fn, static, treedef, leaves, key, label)
+            program = _PROGRAMS[slot] = _prepare(name, fn, static, treedef, leaves, key, label, quick)
+    if not quick and label is not None:
+        _tiers.LABELS_OPTIMISED.add(label)
     return program(*leaves)
 
 
-def _prepare(name: str, fn: Callable, static, treedef, leaves, key: str, label: str | None):
-    """The compiled program of ``key``: loaded from the program cache, or traced (and stored)."""
+def _prepare(name: str, fn: Callable, static, treedef, leaves, key: str, label: str | None, quick: bool = False):
+    """The compiled program of ``key`` (quick or optimised): loaded from the program cache, or
+    traced (and stored)."""
     avals = [jax.ShapeDtypeStruct(np.shape(x), x.dtype, weak_type=bool(getattr(x, "weak_type", False))) for x in leaves]
     flat = jax.jit(lambda *xs: tuple(fn(static, jax.tree_util.tree_unflatten(treedef, xs))))
     folder = program_folder()
     if folder is None:
-        return _compile(flat.lower(*avals))
+        return _compile(flat.lower(*avals), quick)
     from jax import export
 
     path = _entry(folder, name, key)
@@ -340,7 +364,20 @@ def _prepare(name: str, fn: Callable, static, treedef, leaves, key: str, label: 
         if label is not None:
             _remember(folder, label, name, key)
         # the program later processes load: one XLA compilation (or a read of JAX's cache)
-        return _exported_program(exported, lapack)
+        program = _exported_program(exported, lapack, quick)
+        if not quick:
+            _tiers.note_optimised(folder, key)
+        return program
+
+
+def use_quick(label: str, frames: int) -> bool:
+    """Whether a call that solves ``frames`` frames with the program of ``label`` takes its quick
+    program (:mod:`gojax._tiers`; the frames are then counted, in the program folder when the
+    persistent cache is on). :func:`run_program` takes the optimised program anyway where it is ready."""
+    folder = program_folder()
+    entry = _index(folder).get(label) if folder is not None else None
+    stored = entry[1] if isinstance(entry, list) and len(entry) == 2 else None
+    return _tiers.take_quick(label, frames, folder, stored)
 
 
 #: Held while a thread exports, deserialises or compiles an exported program (:func:`_prepare`,
@@ -389,29 +426,39 @@ def _index(folder: Path) -> dict:
         return {}
 
 
-def preload_programs(labels) -> list[str]:
+def preload_programs(labels, quick: bool | None = None) -> list[str]:
     """Load and compile (or read from JAX's persistent cache), in this thread, the programs stored
     last under ``labels`` (:func:`run_program`), so that the calls that need them find them
     ready: a command can do this in a second thread while it reads its files, and XLA's part of
     the work leaves Python's lock free meanwhile. A label without a stored program, or whose
     program cannot be loaded, is skipped; a program is only ever used for the exact key it was
     stored under, so a label that now means another program costs time, never a result.
+    ``quick``: the level to make ready (:func:`run_program`): the optimised program where it is
+    stored, else the quick one; False: the optimised one; None (default): as a tiered call of
+    one chunk would take it (:func:`use_quick`, without counting).
     Returns the labels whose programs were made ready."""
     folder = program_folder()
     if folder is None:
         return []
-    index, ready = _index(folder), []
+    index, tiers, ready = _index(folder), _tiers.read(folder), []
     for label in labels:
         entry = index.get(label)
         if not (isinstance(entry, list) and len(entry) == 2 and all(isinstance(x, str) for x in entry)):
             continue
         name, key = entry
-        with _key_lock(key):
-            if key not in _PROGRAMS:
+        if quick is None:
+            done = tiers["quick_frames"].get(label, 0)
+            level_quick = isinstance(done, int) and done < _tiers.TIER_FRAMES
+        else:
+            level_quick = quick
+        level_quick = level_quick and key not in tiers["optimised"] and key not in _tiers.OPTIMISED
+        slot = key + _tiers.QUICK_SLOT if level_quick else key
+        with _key_lock(slot):
+            if slot not in _PROGRAMS:
                 with _EXPORT_LOCK:
                     loaded = _load(_entry(folder, name, key))
                     if loaded is None:
                         continue
-                    _PROGRAMS[key] = _exported_program(*loaded)
+                    _PROGRAMS[slot] = _exported_program(*loaded, level_quick)
         ready.append(label)
     return ready

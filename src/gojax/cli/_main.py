@@ -143,7 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
         "(what gojax solve runs by default) or a single limb (--side right, left; all: the three), and keep "
         "them in the compilation cache (GOJAX_CACHE_DIR, default ~/.cache/gojax/jax): the first "
         "gojax solve of each model then loads its program in about a second instead of compiling it. "
-        "Any subject, marker set (up to 8 markers per segment) and trial length shares them.",
+        "Any subject, marker set (up to 8 markers per segment) and trial length shares them. They are the "
+        "optimised programs, which a command of one trial otherwise compiles only after its quick ones have "
+        "solved gojax.solver.TIER_FRAMES frames.",
     )
     w.add_argument("--models", default="all", help="comma-separated joint models (default: the seven)")
     w.add_argument(

@@ -175,6 +175,7 @@ class _Preload:
         self.models = [m for m in _model_names(args.model) if m in JOINT_MODELS]
         sides = (args.side,) if args.side in ("right", "left") else ("right", "left")
         self._labels = main_program_labels([{s: m for s in sides} for m in self.models])
+        self._quick = None if compilation(args) == "tiered" else False  # the level the solves will take
         self._stopped = threading.Event()
         self._thread = threading.Thread(target=self._run, name="gojax-preload", daemon=True)
         self._thread.start()
@@ -186,7 +187,7 @@ class _Preload:
             if self._stopped.is_set():
                 return
             try:
-                preload_programs([label])
+                preload_programs([label], self._quick)
             except Exception:  # noqa: BLE001 - the solve loads the program itself, and reports what fails
                 pass
 
@@ -194,6 +195,14 @@ class _Preload:
         """No further program; wait for the one being loaded (none is left half-made at exit)."""
         self._stopped.set()
         self._thread.join()
+
+
+def compilation(args) -> str:
+    """How the command's solver programs are compiled (:attr:`gojax.Solver.compilation`): tiered
+    for one trial (quick programs first: a first run compiles about 40 % faster, and a short
+    trial's solve is a small part of the command), optimised for several (a session, whose
+    solves pay for the optimised programs at once)."""
+    return "tiered" if len(args.trials) == 1 else "optimised"
 
 
 def _model_names(option: str) -> list[str]:
@@ -211,7 +220,7 @@ def _solve_all(args, figures) -> int:
     from ..data import angles_figure, mask_unconverged, summarise
     from ..kinematics import joint_kinematics
     from ..model import parse_joint_model
-    from ..solver import IMPLAUSIBLE
+    from ..solver import IMPLAUSIBLE, Solver
     from ..solver import solve as solve_trial
     from ..subject import SubjectError, calibrate_limbs, calibrate_static, check_fit, check_trial, load_standard
 
@@ -252,6 +261,7 @@ def _solve_all(args, figures) -> int:
     dup = {n for n in names if names.count(n) > 1}
     folder_names = [f"{k:02d}_{n}" if n in dup else n for k, n in enumerate(names)]
     bar = Progress(len(paths) * len(models), args.quiet)
+    solver = Solver(compilation=compilation(args))
     failures, rows = [], []
     calibrations = {}  # (model, the trial's labels) -> (Calibration, {side: what the labels lack}), with a static
     notes = set()  # the notes of a limb left out, printed once per trial
@@ -321,7 +331,7 @@ def _solve_all(args, figures) -> int:
                 tr = cal.prepare(trial)
                 model = cal.model
                 gaps = check_trial(model, tr)
-                sol = mask_unconverged(solve_trial(model, tr))  # unconverged frames NaN everywhere
+                sol = mask_unconverged(solve_trial(model, tr, solver))  # unconverged frames NaN everywhere
                 unsolved = unsolved_frames(sol)
                 fit = check_fit(cal, tr, sol)  # converged frames beyond the static: IMPLAUSIBLE (kept, flagged)
                 sol = fit.apply(sol)

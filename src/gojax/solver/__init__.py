@@ -7,10 +7,13 @@ Below it: marker moments, the marker-based initial guess, the rigid-segment SQP 
 carried by :func:`optimistix.root_find`) and its joint Jacobians, the optimistix
 KKT-Newton and augmented-Lagrangian methods, the one
 implicit-differentiation rule, the one padding rule, and the caches of compiled programs
-(JAX's persistent compilation cache and gojax's program cache; :func:`warm_up` fills them).
+(JAX's persistent compilation cache and gojax's program cache; :func:`warm_up` fills them) and
+their tiered compilation (quick programs first, optimised ones once they pay: :func:`use_quick`).
 """
 
 from .._cache import (
+    QUICK_OPTIONS,
+    TIER_FRAMES,
     default_cache_dir,
     enable_compilation_cache,
     memory_maps,
@@ -18,6 +21,7 @@ from .._cache import (
     program_folder,
     release_compiled_if_needed,
     run_program,
+    use_quick,
 )
 from ._core import solve_arrays, take_where
 from ._implicit import implicit_solution
@@ -28,14 +32,14 @@ from ._moments import MarkerMoments, marker_moments
 from ._newton import al_frame, batched, kkt_frame, kkt_residual
 from ._padding import pad_markers, padded_model
 from ._results import IMPLAUSIBLE, NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
-from ._settings import BATCHINGS, AugmentedLagrangian, KKTNewton, Padding, RigidSQP, Solver
+from ._settings import BATCHINGS, COMPILATIONS, AugmentedLagrangian, KKTNewton, Padding, RigidSQP, Solver
 from ._solve import frame_sharding, main_program_labels, program_label, solve, warm_up
 from ._sqp import full_multipliers, marker_gradient_hessian, project_to_rigid, solve_sqp
 
 __all__ = [
     # the entry point, its settings and results
     "solve", "warm_up", "Solver", "RigidSQP", "KKTNewton", "AugmentedLagrangian", "Padding", "BATCHINGS",
-    "Solution", "Timing", "RESULT_NAMES", "SUCCESS", "NOT_CONVERGED", "NONFINITE", "IMPLAUSIBLE", "TOO_FEW_MARKERS",
+    "COMPILATIONS", "Solution", "Timing", "RESULT_NAMES", "SUCCESS", "NOT_CONVERGED", "NONFINITE", "IMPLAUSIBLE", "TOO_FEW_MARKERS",
     "MissingMarkersWarning",
     # the pieces below it
     "as_marker_array", "solve_arrays", "take_where", "implicit_solution", "kkt_residual", "kkt_frame", "al_frame",
@@ -45,4 +49,5 @@ __all__ = [
     # the compilation and program caches and the memory-map guard
     "enable_compilation_cache", "default_cache_dir", "run_program", "program_folder", "memory_maps",
     "release_compiled_if_needed", "preload_programs", "program_label", "main_program_labels",
+    "use_quick", "TIER_FRAMES", "QUICK_OPTIONS",
 ]  # fmt: skip

@@ -13,7 +13,7 @@ import equinox as eqx
 
 from .._errors import InputError
 
-__all__ = ["Solver", "RigidSQP", "KKTNewton", "AugmentedLagrangian", "Padding", "BATCHINGS"]
+__all__ = ["Solver", "RigidSQP", "KKTNewton", "AugmentedLagrangian", "Padding", "BATCHINGS", "COMPILATIONS"]
 
 #: How the per-frame methods (KKT-Newton, augmented Lagrangian) go over the frames.
 BATCHINGS = ("vmap", "map", "scan")
@@ -121,6 +121,10 @@ class Padding(eqx.Module):
             raise InputError(f"Padding.chunk_frames must be a positive number of frames, got {self.chunk_frames!r}")
 
 
+#: The values of :attr:`Solver.compilation`.
+COMPILATIONS = ("tiered", "optimised", "quick")
+
+
 class Solver(eqx.Module):
     """How :func:`gojax.solve` solves: the one settings object of every solve.
 
@@ -143,6 +147,15 @@ class Solver(eqx.Module):
             an answer, so a few loose steps (in the same compiled program as the final
             solve, sharing its marker moments and marker-based guess).
         padding: :class:`Padding` of the trial (outside ``jax.jit`` only).
+        compilation: how the programs of a call outside ``jax.jit`` are compiled (the same
+            results to rounding; :mod:`gojax._cache`): "tiered" (default): quickly (XLA's
+            CPU backend without LLVM's optimisations: about 40 % less compile time, each solve
+            5-6x slower) while a program has solved fewer than ``gojax.solver.TIER_FRAMES``
+            frames in all (counted over processes with the persistent cache on), then
+            optimised, or optimised at once where an optimised program is ready (compiled
+            in this process, stored by an earlier one, or by :func:`gojax.warm_up`);
+            "optimised": always optimised (what a timing after compilation wants); "quick":
+            always quick.
     """
 
     method: RigidSQP | KKTNewton | AugmentedLagrangian = RigidSQP()
@@ -151,8 +164,13 @@ class Solver(eqx.Module):
     staged: str = eqx.field(static=True, default="auto")
     spherical_start: RigidSQP = RigidSQP(step_tol=1e-4, max_steps=5)
     padding: Padding = Padding()
+    compilation: str = eqx.field(static=True, default="tiered")
 
     def __check_init__(self):
+        if self.compilation not in COMPILATIONS:
+            raise InputError(
+                f"Solver.compilation must be one of {', '.join(map(repr, COMPILATIONS))}, got {self.compilation!r}"
+            )
         if not isinstance(self.method, (RigidSQP, KKTNewton, AugmentedLagrangian)):
             raise InputError(
                 f"Solver.method must be gj.RigidSQP(), gj.KKTNewton() or gj.AugmentedLagrangian(), got {self.method!r}"

@@ -39,7 +39,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float
 
-from .._cache import PROGRAM_LOAD_EVENT, run_program
+from .._cache import PROGRAM_LOAD_EVENT, run_program, use_quick
 from .._config import float64
 from .._errors import InputError
 from ..model._model import Model
@@ -97,15 +97,18 @@ def _solve_program(static, dynamic) -> tuple:
     return tuple(getattr(sol, f) for f in _SOLUTION_ARRAYS)
 
 
-def _solve_chunk(model: Model, solver: Solver, markers, q_init, sharding, label: str | None = None) -> Solution:
+def _solve_chunk(
+    model: Model, solver: Solver, markers, q_init, sharding, label: str | None = None, quick: bool = False
+) -> Solution:
     """:func:`solve_arrays` on concrete arrays; on one device, by a program of the program
     cache (:func:`gojax.solver.run_program`: no tracing when it was compiled before, in this
     process or, with the persistent cache on, in an earlier one), noted under ``label``
-    (:func:`program_label`, made once by the caller for all its chunks)."""
+    (:func:`program_label`, made once by the caller for all its chunks); ``quick``: its quick
+    program, unless the optimised one is ready (:func:`_quick`)."""
     if sharding is not None:
         return solve_arrays(model, solver, jax.device_put(jnp.asarray(markers), sharding), q_init)
     arrays, static = eqx.partition(model, eqx.is_array)
-    out = run_program("solve", _solve_program, (static, solver), (arrays, markers, q_init), label=label)
+    out = run_program("solve", _solve_program, (static, solver), (arrays, markers, q_init), label=label, quick=quick)
     return Solution(**dict(zip(_SOLUTION_ARRAYS, out)))
 
 
@@ -128,8 +131,17 @@ def main_program_labels(joint_models: Sequence[dict], solver: Solver | None = No
 
 
 def _main_settings(solver: Solver) -> Solver:
-    """The settings of the main program: ``solver`` without its fallback methods."""
-    return dataclasses.replace(solver, fallback=())
+    """The settings of the main program: ``solver`` without its fallback methods (and with the
+    default :attr:`Solver.compilation`: how a program is compiled is not part of what it is)."""
+    return dataclasses.replace(solver, fallback=(), compilation="tiered")
+
+
+def _quick(compilation: str, label: str, frames: int) -> bool:
+    """Whether a call of ``frames`` frames takes the quick program of ``label``
+    (:attr:`Solver.compilation`; "tiered": :func:`gojax.solver.use_quick`, which counts them)."""
+    if compilation == "tiered":
+        return use_quick(label, frames)
+    return compilation == "quick"
 
 
 def _fallback_settings(solver: Solver, model: Model, started: bool = True) -> list[Solver]:
@@ -140,7 +152,9 @@ def _fallback_settings(solver: Solver, model: Model, started: bool = True) -> li
     then left out of the program (KKT-Newton for one limb with PSS: 4.8 s of compilation
     instead of 7.4 s)."""
     staged = "never" if started or not is_staged(model, solver) else solver.staged
-    return [dataclasses.replace(solver, method=m, fallback=(), staged=staged) for m in solver.fallback]
+    return [
+        dataclasses.replace(solver, method=m, fallback=(), staged=staged, compilation="tiered") for m in solver.fallback
+    ]
 
 
 def _concrete(
@@ -152,10 +166,11 @@ def _concrete(
     Returns the solution and the number of frames the fallback re-solved."""
     main = _main_settings(solver)
     label = program_label(model.joint_models, main, chunk, q_init is not None)  # once: it reads every joint
+    quick = sharding is None and _quick(solver.compilation, label, markers.shape[0])
     parts = []
     for a in range(0, markers.shape[0], chunk):  # dispatched asynchronously, one after the other
         q = None if q_init is None else q_init[a : a + chunk]
-        parts.append(_solve_chunk(model, main, markers[a : a + chunk], q, sharding, label))
+        parts.append(_solve_chunk(model, main, markers[a : a + chunk], q, sharding, label, quick))
     return _fallback(model, solver, _join(parts, sharding is None), markers, q_init, starts)
 
 
@@ -232,7 +247,7 @@ def _fallback_round(model, solver: Solver, sol: Solution, markers, q_init, need,
     started = bool(np.all(np.isfinite(q_start)))
     slow, todo = None, np.arange(need.size)  # positions in ``need`` of the frames still to solve
     for settings in _fallback_settings(solver, model, started):
-        part = _fallback_chunks(model, settings, markers[need[todo]], q_start[todo])
+        part = _fallback_chunks(model, settings, markers[need[todo]], q_start[todo], solver.compilation)
         if slow is None:
             slow = part
         else:  # this method's results where it ran, the steps of the methods before it added
@@ -265,16 +280,24 @@ def _fallback_round(model, solver: Solver, sol: Solution, markers, q_init, need,
     )
 
 
-def _fallback_chunks(model, settings: Solver, markers, q_start) -> Solution:
+def _fallback_chunks(model, settings: Solver, markers, q_start, compilation: str = "tiered") -> Solution:
     """One fallback program (``settings``) on ``markers [k, M, 3]`` from ``q_start [k, S, 12]``,
-    :data:`FALLBACK_CHUNK` frames per call (the last call padded by repeating the first frame):
-    the ``k`` frames' solution, numpy arrays (writable)."""
+    :data:`FALLBACK_CHUNK` frames per call (the last call padded by repeating the first frame),
+    compiled as ``compilation`` says (:attr:`Solver.compilation`): the ``k`` frames' solution,
+    numpy arrays (writable)."""
     k = markers.shape[0]
     pad = np.concatenate([np.arange(k), np.zeros(-k % FALLBACK_CHUNK, int)])
     label = program_label(model.joint_models, settings, FALLBACK_CHUNK, True)
+    quick = _quick(compilation, label, pad.size)
     parts = [
         _solve_chunk(
-            model, settings, markers[pad[a : a + FALLBACK_CHUNK]], q_start[pad[a : a + FALLBACK_CHUNK]], None, label
+            model,
+            settings,
+            markers[pad[a : a + FALLBACK_CHUNK]],
+            q_start[pad[a : a + FALLBACK_CHUNK]],
+            None,
+            label,
+            quick,
         )
         for a in range(0, pad.size, FALLBACK_CHUNK)
     ]
@@ -406,6 +429,8 @@ def warm_up(model: Model, solver: Solver | None = None, *, fallback: bool = True
     (:func:`gojax.configure`), later processes then load them: every model of the same joint
     model, side and marker slots shares them, whatever its subject, marker set or trial
     length. The programs run once on frames with every marker missing (nothing is solved).
+    They are the optimised programs (:attr:`Solver.compilation`; the quick ones for
+    ``compilation="quick"``), which a tiered solve then takes at once.
 
     Returns the seconds spent on each program (``{"solve": s, "fallback KKTNewton": s, ...}``).
     """
@@ -423,7 +448,8 @@ def warm_up(model: Model, solver: Solver | None = None, *, fallback: bool = True
         missing = np.full((frames, model.n_markers, 3), np.nan)
         q_init = np.full((frames, model.n_segments, 12), np.nan) if name != "solve" else None
         label = program_label(model.joint_models, settings, frames, q_init is not None)
-        jax.block_until_ready(_solve_chunk(model, settings, missing, q_init, None, label).q)
+        quick = solver.compilation == "quick"
+        jax.block_until_ready(_solve_chunk(model, settings, missing, q_init, None, label, quick).q)
         seconds[name] = time.perf_counter() - t0
     return seconds
 
