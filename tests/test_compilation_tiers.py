@@ -72,6 +72,11 @@ def test_tiered_solves_are_quick_until_the_frames_pay_for_the_optimised_program(
     new_process(other)
     gj.solve(model, trial)
     assert levels[-1] is False
+    # an optimised program loaded ahead (as a session's command does) is noted as compiled too
+    (other / _tiers.TIERS_INDEX).unlink()
+    new_process(other)
+    assert _cache.preload_programs([label], quick=False) == [label]
+    assert json.loads((other / _tiers.TIERS_INDEX).read_text())["optimised"] == tiers["optimised"]
     # and with 0 counted: quick, and counted
     (other / _tiers.TIERS_INDEX).write_text(json.dumps({"quick_frames": {label: 0}, "optimised": []}))
     new_process(other)

@@ -460,5 +460,7 @@ def preload_programs(labels, quick: bool | None = None) -> list[str]:
                     if loaded is None:
                         continue
                     _PROGRAMS[slot] = _exported_program(*loaded, level_quick)
+                if not level_quick:
+                    _tiers.note_optimised(folder, key)
         ready.append(label)
     return ready
