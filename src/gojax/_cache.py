@@ -409,13 +409,7 @@ def _remember(folder: Path, label: str, name: str, key: str) -> None:
     if index.get(label) == [name, key]:
         return
     index[label] = [name, key]
-    try:
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            json.dump(index, f, indent=0, sort_keys=True)
-        os.replace(tmp, folder / PROGRAM_INDEX)
-    except OSError:
-        pass
+    _tiers.write_json(folder / PROGRAM_INDEX, index)
 
 
 def _index(folder: Path) -> dict:

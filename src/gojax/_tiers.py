@@ -100,13 +100,19 @@ def read(folder: Path) -> dict:
 
 
 def write(folder: Path, tiers: dict) -> None:
-    """Write the state (atomic; a write lost to another process costs a quick solve or an early
+    """Write the state (a write lost to another process costs a quick solve or an early
     compilation, never a result)."""
+    write_json(folder / TIERS_INDEX, tiers)
+
+
+def write_json(path: Path, data: dict) -> None:
+    """Write a small JSON index of the program folder atomically (another process reads the whole
+    old file or the whole new one); a folder that cannot be written is left as it is."""
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
         with os.fdopen(fd, "w") as f:
-            json.dump(tiers, f, indent=0, sort_keys=True)
-        os.replace(tmp, folder / TIERS_INDEX)
+            json.dump(data, f, indent=0, sort_keys=True)
+        os.replace(tmp, path)
     except OSError:
         pass
