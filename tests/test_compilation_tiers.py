@@ -101,26 +101,6 @@ def test_quick_and_optimised_programs_agree_with_the_fallback(fresh_tiers):
     assert levels == [True, True, False, False]  # main and fallback programs, at each level
 
 
-def test_a_fallback_program_pays_for_its_optimised_build_sooner(monkeypatch):
-    """A fallback method's frames are few and slow (milliseconds each in its quick build): its
-    program is counted against ``FALLBACK_TIER_FRAMES``, the main program against ``TIER_FRAMES``."""
-    from gojax.solver import _solve
-
-    monkeypatch.setattr(_tiers, "QUICK_FRAMES", {})
-    asked = []
-    real = _solve.use_quick
-    monkeypatch.setattr(
-        _solve, "use_quick", lambda label, frames, limit=None: asked.append(limit) or real(label, frames, limit)
-    )
-    model, trial, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=12, noise_mm=2.0, sta_mm=10.0, seed=3)
-    sol = gj.solve(model, trial, gj.Solver(method=gj.RigidSQP(max_steps=2), fallback=(gj.KKTNewton(),)))
-    assert sol.timing.fallback_frames > 0 and asked == [None, _tiers.FALLBACK_TIER_FRAMES]
-    # the count itself: quick until the frames would reach the limit
-    takes = [_tiers.take_quick("a fallback", 240, None, limit=_tiers.FALLBACK_TIER_FRAMES) for _ in range(3)]
-    assert takes == [True, True, False] and _tiers.QUICK_FRAMES["a fallback"] == 480
-    assert _tiers.FALLBACK_TIER_FRAMES < _tiers.TIER_FRAMES
-
-
 def test_compilation_is_checked_and_is_not_part_of_the_program():
     with pytest.raises(gj.InputError, match="tiered"):
         gj.Solver(compilation="fast")

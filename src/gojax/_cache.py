@@ -49,7 +49,7 @@ import jax
 import numpy as np
 
 from . import _tiers
-from ._tiers import FALLBACK_TIER_FRAMES, QUICK_OPTIONS, TIER_FRAMES, TIERS_INDEX
+from ._tiers import QUICK_OPTIONS, TIER_FRAMES, TIERS_INDEX
 
 __all__ = [
     "enable_compilation_cache",
@@ -64,7 +64,6 @@ __all__ = [
     "preload_programs",
     "QUICK_OPTIONS",
     "TIER_FRAMES",
-    "FALLBACK_TIER_FRAMES",
     "TIERS_INDEX",
     "use_quick",
 ]
@@ -371,15 +370,14 @@ def _prepare(name: str, fn: Callable, static, treedef, leaves, key: str, label: 
         return program
 
 
-def use_quick(label: str, frames: int, limit: int | None = None) -> bool:
+def use_quick(label: str, frames: int) -> bool:
     """Whether a call that solves ``frames`` frames with the program of ``label`` takes its quick
-    program (:mod:`gojax._tiers`, ``limit``: the frames before the optimised build, default
-    :data:`TIER_FRAMES`; the frames are then counted, in the program folder when the persistent
-    cache is on). :func:`run_program` takes the optimised program anyway where it is ready."""
+    program (:mod:`gojax._tiers`; the frames are then counted, in the program folder when the
+    persistent cache is on). :func:`run_program` takes the optimised program anyway where it is ready."""
     folder = program_folder()
     entry = _index(folder).get(label) if folder is not None else None
     stored = entry[1] if isinstance(entry, list) and len(entry) == 2 else None
-    return _tiers.take_quick(label, frames, folder, stored, limit)
+    return _tiers.take_quick(label, frames, folder, stored)
 
 
 #: Held while a thread exports, deserialises or compiles an exported program (:func:`_prepare`,

@@ -20,15 +20,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = [
-    "QUICK_OPTIONS",
-    "TIER_FRAMES",
-    "FALLBACK_TIER_FRAMES",
-    "TIERS_INDEX",
-    "QUICK_SLOT",
-    "take_quick",
-    "optimised_ready",
-]
+__all__ = ["QUICK_OPTIONS", "TIER_FRAMES", "TIERS_INDEX", "QUICK_SLOT", "take_quick", "optimised_ready"]
 
 #: XLA options of a quick program, beside the program cache's own: XLA's CPU backend without
 #: LLVM's optimisations (``-O0``). Measured on 1000 hard synthetic frames in a fresh process
@@ -38,18 +30,11 @@ __all__ = [
 #: few steps, within its tolerances).
 QUICK_OPTIONS = {"xla_backend_optimization_level": "0"}
 
-#: Frames (a chunk counts all its frames, padding included) solved with a main solver program's
-#: quick build before its optimised one is compiled. The quick build saves 1.3-5 s of compilation
-#: and costs about 0.14-0.5 ms more per frame (one limb to both, SSS to PPS), so the saving is paid
-#: back after about 9,000-16,000 frames.
+#: Frames (a chunk counts all its frames, padding included) solved with a program's quick build
+#: before its optimised one is compiled. The quick build saves 1.3-5 s of compilation and costs
+#: about 0.14-0.5 ms more per frame (one limb to both, SSS to PPS), so the saving is paid back
+#: after about 9,000-16,000 frames.
 TIER_FRAMES = 8192
-
-#: The same for a fallback method's program (KKT-Newton, the augmented Lagrangian), whose frames
-#: are few and slow: on Codamotion's trial with PSS (one limb, 234 frames re-solved, 2026-12-18)
-#: the quick builds compiled in 13.9 s instead of 25.4 s and the trial solved in 2.58 s instead of
-#: 0.79 s, most of the difference the fallback's, about 6 ms a re-solved frame (10-19 ms on Plug-in
-#: Gait sample 04): paid back after some 500-1,500 frames.
-FALLBACK_TIER_FRAMES = 512
 
 #: The file, in the program folder, of ``{"quick_frames": {label: frames solved quick},
 #: "optimised": [key, ...]}``: the keys whose optimised program a process compiled.
@@ -64,13 +49,10 @@ OPTIMISED: set[str] = set()  # keys compiled optimised in this process
 LABELS_OPTIMISED: set[str] = set()  # labels whose programs this process has run optimised
 
 
-def take_quick(
-    label: str, frames: int, folder: Path | None, stored_key: str | None = None, limit: int | None = None
-) -> bool:
+def take_quick(label: str, frames: int, folder: Path | None, stored_key: str | None = None) -> bool:
     """Whether a call that solves ``frames`` frames with the program of ``label`` takes the quick
     build: while the frames counted for the label (in ``folder``, else in this process), these
-    included, stay under ``limit`` (default :data:`TIER_FRAMES`; :data:`FALLBACK_TIER_FRAMES` for a
-    fallback method's program), and the label's program is not known to be optimised
+    included, stay under :data:`TIER_FRAMES`, and the label's program is not known to be optimised
     (run optimised in this process, or ``stored_key``, the key stored under the label, compiled
     optimised). If so, the frames are counted."""
     if label in LABELS_OPTIMISED:
@@ -79,7 +61,7 @@ def take_quick(
     if stored_key is not None and stored_key in tiers["optimised"]:
         return False
     done = tiers["quick_frames"].get(label, 0)
-    if not isinstance(done, int) or done + frames >= (TIER_FRAMES if limit is None else limit):
+    if not isinstance(done, int) or done + frames >= TIER_FRAMES:
         return False
     tiers["quick_frames"][label] = done + int(frames)
     if folder is not None:

@@ -12,7 +12,6 @@ their tiered compilation (quick programs first, optimised ones once they pay: :f
 """
 
 from .._cache import (
-    FALLBACK_TIER_FRAMES,
     QUICK_OPTIONS,
     TIER_FRAMES,
     default_cache_dir,
@@ -50,5 +49,5 @@ __all__ = [
     # the compilation and program caches and the memory-map guard
     "enable_compilation_cache", "default_cache_dir", "run_program", "program_folder", "memory_maps",
     "release_compiled_if_needed", "preload_programs", "program_label", "main_program_labels",
-    "use_quick", "TIER_FRAMES", "FALLBACK_TIER_FRAMES", "QUICK_OPTIONS",
+    "use_quick", "TIER_FRAMES", "QUICK_OPTIONS",
 ]  # fmt: skip

@@ -39,7 +39,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float
 
-from .._cache import FALLBACK_TIER_FRAMES, PROGRAM_LOAD_EVENT, run_program, use_quick
+from .._cache import PROGRAM_LOAD_EVENT, run_program, use_quick
 from .._config import float64
 from .._errors import InputError
 from ..model._model import Model
@@ -136,12 +136,11 @@ def _main_settings(solver: Solver) -> Solver:
     return dataclasses.replace(solver, fallback=(), compilation="tiered")
 
 
-def _quick(compilation: str, label: str, frames: int, limit: int | None = None) -> bool:
+def _quick(compilation: str, label: str, frames: int) -> bool:
     """Whether a call of ``frames`` frames takes the quick program of ``label``
-    (:attr:`Solver.compilation`; "tiered": :func:`gojax.solver.use_quick`, which counts them
-    against ``limit``)."""
+    (:attr:`Solver.compilation`; "tiered": :func:`gojax.solver.use_quick`, which counts them)."""
     if compilation == "tiered":
-        return use_quick(label, frames, limit)
+        return use_quick(label, frames)
     return compilation == "quick"
 
 
@@ -289,7 +288,7 @@ def _fallback_chunks(model, settings: Solver, markers, q_start, compilation: str
     k = markers.shape[0]
     pad = np.concatenate([np.arange(k), np.zeros(-k % FALLBACK_CHUNK, int)])
     label = program_label(model.joint_models, settings, FALLBACK_CHUNK, True)
-    quick = _quick(compilation, label, pad.size, FALLBACK_TIER_FRAMES)
+    quick = _quick(compilation, label, pad.size)
     parts = [
         _solve_chunk(
             model,
