@@ -85,6 +85,16 @@ def test_tiered_solves_are_quick_until_the_frames_pay_for_the_optimised_program(
     assert json.loads((other / _tiers.TIERS_INDEX).read_text())["quick_frames"][label] == 256
 
 
+def test_a_tiered_solve_takes_the_optimised_fallback_program(fresh_tiers):
+    """Its frames are few and slow in a quick build, which saves little compilation
+    (``gojax.solver._solve.FALLBACK_TIERS``): the main program quick, the fallback's optimised."""
+    levels, _ = fresh_tiers
+    model, trial, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=12, noise_mm=2.0, sta_mm=10.0, seed=3)
+    sol = gj.solve(model, trial, gj.Solver(method=gj.RigidSQP(max_steps=2), fallback=(gj.KKTNewton(),)))
+    assert sol.timing.fallback_frames > 0 and bool(np.all(sol.converged))
+    assert levels == [True, False]
+
+
 def test_quick_and_optimised_programs_agree_with_the_fallback(fresh_tiers):
     """A main method of 2 steps leaves frames to the fallback (KKT-Newton): ``compilation="quick"``
     and ``"optimised"`` give the same result codes, steps and q (to 1e-12), each from its own

@@ -153,7 +153,8 @@ class Solver(eqx.Module):
             5-6x slower) while a program has solved fewer than ``gojax.solver.TIER_FRAMES``
             frames in all (counted over processes with the persistent cache on), then
             optimised, or optimised at once where an optimised program is ready (compiled
-            in this process, stored by an earlier one, or by :func:`gojax.warm_up`);
+            in this process, stored by an earlier one, or by :func:`gojax.warm_up`); the
+            fallback methods' programs optimised at once (their quick builds save little);
             "optimised": always optimised (what a timing after compilation wants); "quick":
             always quick.
     """
