@@ -21,7 +21,9 @@ process, from ``wait4``'s rusage). The processes, all on ``../shared/data/opensi
 * **gojax, one trial**: ``gojax solve subject01_static.trc subject01_walk1.trc --model M --quiet
   --out DIR`` for each of ``--models`` (SSS, PPS), the console script next to
   ``sys.executable``. *Warm cache*: ``GOJAX_CACHE_DIR`` is a folder filled by an untimed warm-up
-  run of every command first; *cold cache*: every run gets a fresh empty ``GOJAX_CACHE_DIR``
+  run of every command first (the session's compiles the optimised programs, which the warm
+  one-trial runs then take; after one-trial commands alone they would run their quick builds:
+  ``gojax._tiers``); *cold cache*: every run gets a fresh empty ``GOJAX_CACHE_DIR``
   (what the first run after installing gojax pays; the OS page cache and matplotlib's font
   cache are warm by then).
 * **session** of ``--session-trials`` (10) copies of the walk (``t01.trc``, ... in a temporary
