@@ -9,8 +9,10 @@ processes in the program folder (:data:`TIERS_INDEX`), and *optimised* from then
 where its optimised program is ready: compiled in this process, or by an earlier one (noted in
 the same file; JAX's persistent compilation cache holds the executable). This is renting before
 buying: the time lost to the quick program never exceeds by much the compilation it saved.
-:attr:`gojax.Solver.compilation` chooses ("tiered", the default; "optimised"; "quick"), and
-:mod:`gojax._cache` keeps the programs of both levels, which compile the same exported program.
+:attr:`gojax.Solver.compilation` chooses ("tiered", the default; "optimised"; "quick"; a tiered
+solve compiles the fallback methods' programs optimised at once, since their quick builds save
+little: ``gojax.solver._solve.FALLBACK_TIERS``), and :mod:`gojax._cache` keeps the programs of
+both levels, which compile the same exported program.
 """
 
 from __future__ import annotations
