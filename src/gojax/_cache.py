@@ -427,9 +427,9 @@ def preload_programs(labels, quick: bool | None = None) -> list[str]:
     the work leaves Python's lock free meanwhile. A label without a stored program, or whose
     program cannot be loaded, is skipped; a program is only ever used for the exact key it was
     stored under, so a label that now means another program costs time, never a result.
-    ``quick``: the level to make ready (:func:`run_program`): the optimised program where it is
-    stored, else the quick one; False: the optimised one; None (default): as a tiered call of
-    one chunk would take it (:func:`use_quick`, without counting).
+    ``quick``, the build to make ready (:func:`run_program`): True, the quick one unless the
+    optimised one is noted as stored; False, the optimised one (then noted as compiled); None
+    (default), the one a tiered call would take (:func:`use_quick`, without counting).
     Returns the labels whose programs were made ready."""
     folder = program_folder()
     if folder is None:
