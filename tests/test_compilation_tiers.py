@@ -87,7 +87,7 @@ def test_tiered_solves_are_quick_until_the_frames_pay_for_the_optimised_program(
 
 def test_a_tiered_solve_takes_the_optimised_fallback_program(fresh_tiers):
     """Its frames are few and slow in a quick build, which saves little compilation
-    (``gojax.solver._solve.FALLBACK_TIERS``): the main program quick, the fallback's optimised."""
+    (``gojax.solver._solve._fallback_chunks``): the main program quick, the fallback's optimised."""
     levels, _ = fresh_tiers
     model, trial, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=12, noise_mm=2.0, sta_mm=10.0, seed=3)
     sol = gj.solve(model, trial, gj.Solver(method=gj.RigidSQP(max_steps=2), fallback=(gj.KKTNewton(),)))

@@ -440,11 +440,7 @@ def preload_programs(labels, quick: bool | None = None) -> list[str]:
         if not (isinstance(entry, list) and len(entry) == 2 and all(isinstance(x, str) for x in entry)):
             continue
         name, key = entry
-        if quick is None:
-            done = tiers["quick_frames"].get(label, 0)
-            level_quick = isinstance(done, int) and done < _tiers.TIER_FRAMES
-        else:
-            level_quick = quick
+        level_quick = _tiers.under_limit(tiers, label) if quick is None else quick
         level_quick = level_quick and key not in tiers["optimised"] and key not in _tiers.OPTIMISED
         slot = key + _tiers.QUICK_SLOT if level_quick else key
         with _key_lock(slot):

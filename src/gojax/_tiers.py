@@ -11,7 +11,7 @@ the same file; JAX's persistent compilation cache holds the executable). This is
 buying: the time lost to the quick program never exceeds by much the compilation it saved.
 :attr:`gojax.Solver.compilation` chooses ("tiered", the default; "optimised"; "quick"; a tiered
 solve compiles the fallback methods' programs optimised at once, since their quick builds save
-little: ``gojax.solver._solve.FALLBACK_TIERS``), and :mod:`gojax._cache` keeps the programs of
+little: ``gojax.solver._solve._fallback_chunks``), and :mod:`gojax._cache` keeps the programs of
 both levels, which compile the same exported program.
 """
 
@@ -22,7 +22,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["QUICK_OPTIONS", "TIER_FRAMES", "TIERS_INDEX", "QUICK_SLOT", "take_quick", "optimised_ready"]
+__all__ = ["QUICK_OPTIONS", "TIER_FRAMES", "TIERS_INDEX", "QUICK_SLOT", "take_quick", "under_limit", "optimised_ready"]
 
 #: XLA options of a quick program, beside the program cache's own: XLA's CPU backend without
 #: LLVM's optimisations (``-O0``). Measured on 1000 hard synthetic frames in a fresh process
@@ -62,13 +62,19 @@ def take_quick(label: str, frames: int, folder: Path | None, stored_key: str | N
     tiers = read(folder) if folder is not None else {"quick_frames": QUICK_FRAMES, "optimised": []}
     if stored_key is not None and stored_key in tiers["optimised"]:
         return False
-    done = tiers["quick_frames"].get(label, 0)
-    if not isinstance(done, int) or done + frames >= TIER_FRAMES:
+    if not under_limit(tiers, label, frames):
         return False
-    tiers["quick_frames"][label] = done + int(frames)
+    tiers["quick_frames"][label] += int(frames)
     if folder is not None:
         write(folder, tiers)
     return True
+
+
+def under_limit(tiers: dict, label: str, frames: int = 0) -> bool:
+    """Whether the frames counted for ``label`` in ``tiers`` (:func:`read`), plus ``frames``, stay
+    under :data:`TIER_FRAMES` (an unreadable count: not)."""
+    done = tiers["quick_frames"].setdefault(label, 0)
+    return isinstance(done, int) and done + frames < TIER_FRAMES
 
 
 def optimised_ready(key: str, in_memory: bool, folder: Path | None) -> bool:

@@ -148,7 +148,8 @@ class Solver(eqx.Module):
             solve, sharing its marker moments and marker-based guess).
         padding: :class:`Padding` of the trial (outside ``jax.jit`` only).
         compilation: how the programs of a call outside ``jax.jit`` are compiled (the same
-            results to rounding; :mod:`gojax._cache`): "tiered" (default): quickly (XLA's
+            solutions: ``q`` to rounding where the step counts agree; :mod:`gojax._tiers`):
+            "tiered" (default): quickly (XLA's
             CPU backend without LLVM's optimisations: about 40 % less compile time, each solve
             5-6x slower) while a program has solved fewer than ``gojax.solver.TIER_FRAMES``
             frames in all (counted over processes with the persistent cache on), then

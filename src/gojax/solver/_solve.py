@@ -280,25 +280,23 @@ def _fallback_round(model, solver: Solver, sol: Solution, markers, q_init, need,
     )
 
 
-#: How a tiered solve compiles the fallback methods' programs: optimised at once. Their frames are
-#: few and cost milliseconds each, so their quick builds save little: measured on 2026-12-18
-#: (main programs quick in both), a cold ``gojax solve`` of Plug-in Gait sample 04 (both limbs, PPS,
-#: 63 frames re-solved) took 28.4-28.7 s with quick fallback programs and 28.5-28.6 s with optimised
-#: ones, and each later command 2.2-2.6 s more with the quick ones; the first ``gj.solve`` of
-#: Codamotion's trial (one limb, PSS, 234 frames re-solved) 10.8 s against 11.2 s, each later one
-#: 2.16 s against 1.10 s.
-FALLBACK_TIERS = "optimised"
-
-
 def _fallback_chunks(model, settings: Solver, markers, q_start, compilation: str = "tiered") -> Solution:
     """One fallback program (``settings``) on ``markers [k, M, 3]`` from ``q_start [k, S, 12]``,
     :data:`FALLBACK_CHUNK` frames per call (the last call padded by repeating the first frame),
-    compiled as ``compilation`` says (:attr:`Solver.compilation`; "tiered": optimised,
-    :data:`FALLBACK_TIERS`): the ``k`` frames' solution, numpy arrays (writable)."""
+    compiled as ``compilation`` says (:attr:`Solver.compilation`): the ``k`` frames' solution,
+    numpy arrays (writable).
+
+    A tiered solve compiles these programs optimised at once. Their frames are few and cost
+    milliseconds each, so their quick builds save little: measured on 2026-12-18 (main programs
+    quick in both), a cold ``gojax solve`` of Plug-in Gait sample 04 (both limbs, PPS, 63 frames
+    re-solved) took 28.4-28.7 s with quick fallback programs and 28.5-28.6 s with optimised ones,
+    and each later command 2.2-2.6 s more with the quick ones; the first ``gj.solve`` of
+    Codamotion's trial (one limb, PSS, 234 frames re-solved) 10.8 s against 11.2 s, each later one
+    2.16 s against 1.10 s."""
     k = markers.shape[0]
     pad = np.concatenate([np.arange(k), np.zeros(-k % FALLBACK_CHUNK, int)])
     label = program_label(model.joint_models, settings, FALLBACK_CHUNK, True)
-    quick = compilation == "quick"  # a tiered solve takes the optimised build (see FALLBACK_TIERS)
+    quick = compilation == "quick"  # a tiered solve takes the optimised build (see above)
     parts = [
         _solve_chunk(
             model,
