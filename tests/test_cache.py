@@ -321,3 +321,29 @@ def test_exported_programs_are_loaded_one_thread_at_a_time(tmp_path, monkeypatch
     own.join()
     assert len(_cache._PROGRAMS) == 2  # both programs were made
     assert most[0] == 1
+
+
+def test_a_stored_program_is_marked_by_whether_it_calls_lapack(tmp_path, monkeypatch):
+    """The mark that decides whether loading a program sets up JAX's LAPACK kernels: a program
+    with a LAPACK factorisation (``jnp.linalg.solve``) is marked, one without is not, though the
+    word is in its source locations (this test's name), and the mark agrees with the custom calls
+    of the module's text."""
+    import jax.numpy as jnp
+
+    from gojax import _cache
+
+    monkeypatch.setattr(_cache, "program_folder", lambda: tmp_path)
+    monkeypatch.setattr(_cache, "_PROGRAMS", {})
+    a = np.eye(3) * 2.0 + 0.1
+    b = np.arange(3.0)
+    with jax.enable_x64(True):
+        (x,) = _cache.run_program("with-lapack", lambda s, d: (jnp.linalg.solve(d[0], d[1]),), None, (a, b))
+        (y,) = _cache.run_program("without", lambda s, d: (d[0] @ d[1],), None, (a, b))
+    np.testing.assert_allclose(x, np.linalg.solve(a, b), rtol=1e-12)
+    np.testing.assert_allclose(y, a @ b, rtol=1e-12)
+    for name, calls in (("with-lapack", True), ("without", False)):
+        (entry,) = tmp_path.glob(f"{name}-*.bin")
+        exported, lapack = _cache._load(entry)
+        assert lapack is calls
+        assert ("stablehlo.custom_call @lapack_" in exported.mlir_module()) is calls
+        assert b"lapack" in exported.mlir_module_serialized  # the name of this test, in its locations

@@ -270,6 +270,17 @@ def _exported_program(exported, lapack: bool, quick: bool = False):
     return _compiled(jax.jit(exported.call), avals, lapack, quick)
 
 
+def _calls_lapack(exported) -> bool:
+    """Whether an exported program calls one of JAX's LAPACK kernels (a custom call whose target
+    is ``lapack_...``). Its serialised module holds every string of it, those targets and the
+    source locations alike: without the word it calls none, which is the main solver's case and
+    takes microseconds to see; with it, the module's text says whether a call targets one
+    (printing it takes 0.15 s for an SSS solver and 0.5 s for a PPS one)."""
+    if b"lapack" not in exported.mlir_module_serialized:
+        return False
+    return "custom_call @lapack" in exported.mlir_module()
+
+
 def _entry(folder: Path, name: str, key: str) -> Path:
     """The file of the program ``name``, ``key`` in the program folder."""
     return folder / f"{Path(name).name}-{key[:40]}.bin"
@@ -359,7 +370,7 @@ def _prepare(name: str, fn: Callable, static, treedef, leaves, key: str, label: 
             # guarantee; the key holds the exact jaxlib version, so none is needed here
             everything = [export.DisabledSafetyCheck.custom_call("ALL")]
             exported = export.export(flat, disabled_checks=everything)(*avals)
-            lapack = "lapack" in exported.mlir_module()
+            lapack = _calls_lapack(exported)
             _store(path, exported, lapack)
         if label is not None:
             _remember(folder, label, name, key)

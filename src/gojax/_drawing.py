@@ -88,14 +88,29 @@ class _Panels:
                 ax = self.axes[r, c]
                 ax.ticklabel_format(axis="y", useOffset=False)
                 ax.set_title(f"{j} {_PANEL_NAMES[j][c]}", fontsize=9, y=1.0)  # y: no search for a free place
-                ax.set_ylabel("angle (deg)")
+                if c == 0:  # one y label per row: every panel is in degrees
+                    ax.set_ylabel("angle (deg)")
                 ax.grid(alpha=0.3)
                 if r == len(rows) - 1:
                     ax.set_xlabel("time (s)")
+        self._xlabels_placed = False
 
     def warm(self) -> None:
         """Draw the empty panels once (matplotlib's font and tick caches), before a first figure."""
         self.figure.canvas.draw()
+        self._place_xlabels()
+
+    def _place_xlabels(self) -> None:
+        """Keep the time labels where matplotlib's first drawing placed them. It places them
+        under the boxes of the time tick labels at every drawing (about a tenth of a figure's
+        time, with the y labels' placement that these panels leave to it), and those boxes do
+        not change: one line of digits, under panels of a fixed size."""
+        if self._xlabels_placed:
+            return
+        for ax in self.axes[-1]:
+            label = ax.xaxis.label
+            ax.xaxis.set_label_coords(*label.get_position(), transform=label.get_transform())
+        self._xlabels_placed = True
 
     def draw(self, path, time, curves, title: str) -> Path:
         """Save the panels with ``curves`` (see :func:`plot_panels`) into ``path``; the panels are
@@ -144,6 +159,7 @@ class _Panels:
             # 1300 x 900 pixels (one limb); zlib level 1: a figure of both limbs 0.30 s instead of 0.35 s
             # at level 3 (and 0.46 s at zlib's default 6), 2 % larger than at level 3
             self.figure.savefig(path, dpi=100, format="png", pil_kwargs={"compress_level": 1})
+            self._place_xlabels()
         finally:
             for artist in added:
                 artist.remove()
