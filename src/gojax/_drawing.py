@@ -93,6 +93,10 @@ class _Panels:
                 ax.grid(alpha=0.3)
                 if r == len(rows) - 1:
                     ax.set_xlabel("time (s)")
+                else:  # no time label: none placed under the tick labels' boxes at every drawing
+                    ax.xaxis.set_label_coords(0.5, 0.0)
+                if c > 0:  # nor a y label beside them
+                    ax.yaxis.set_label_coords(0.0, 0.5)
         self._xlabels_placed = False
 
     def warm(self) -> None:
@@ -101,10 +105,11 @@ class _Panels:
         self._place_xlabels()
 
     def _place_xlabels(self) -> None:
-        """Keep the time labels where matplotlib's first drawing placed them. It places them
-        under the boxes of the time tick labels at every drawing (about a tenth of a figure's
-        time, with the y labels' placement that these panels leave to it), and those boxes do
-        not change: one line of digits, under panels of a fixed size."""
+        """Keep the time labels where matplotlib's first drawing placed them. It places every
+        axis label beside the boxes of its tick labels at every drawing (a fifth of a figure's
+        time, for labels with no text too), and the time tick labels' boxes do not change: one
+        line of digits, under panels of a fixed size. The y labels (one per row) stay placed at
+        every drawing: their tick labels' widths change with the angles' range."""
         if self._xlabels_placed:
             return
         for ax in self.axes[-1]:
