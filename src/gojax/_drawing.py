@@ -93,9 +93,9 @@ class _Panels:
                 ax.grid(alpha=0.3)
                 if r == len(rows) - 1:
                     ax.set_xlabel("time (s)")
-                else:  # no time label: none placed under the tick labels' boxes at every drawing
-                    ax.xaxis.set_label_coords(0.5, 0.0)
-                if c > 0:  # nor a y label beside them
+                else:  # the time axis is drawn under the bottom row only; the rows above get its grid lines
+                    ax.xaxis.set_visible(False)
+                if c > 0:  # no y label: none placed beside the tick labels' boxes at every drawing
                     ax.yaxis.set_label_coords(0.0, 0.5)
         self._xlabels_placed = False
 
@@ -120,7 +120,8 @@ class _Panels:
     def draw(self, path, time, curves, title: str) -> Path:
         """Save the panels with ``curves`` (see :func:`plot_panels`) into ``path``; the panels are
         left as they were built, whatever happens."""
-        from matplotlib.collections import PolyCollection
+        from matplotlib import rcParams
+        from matplotlib.collections import LineCollection, PolyCollection
 
         added = []
         t = np.asarray(time, float)
@@ -159,6 +160,23 @@ class _Panels:
             if t.size > 1:  # the whole trial, unsolved ends included (the bands do not widen the limits)
                 lo, hi = float(np.min(t)), float(np.max(t))
                 self.axes[0, 0].set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+            # the vertical grid lines of the rows above the bottom one, whose time axes are not drawn
+            # (they had only tick marks and these lines to draw, a fifth of a figure's time): at the
+            # bottom row's time ticks, in the grid's style and place (under the curves)
+            bottom = self.axes[-1, 0]
+            lo, hi = sorted(bottom.get_xlim())
+            ticks = [x for x in bottom.xaxis.get_majorticklocs() if lo <= x <= hi]
+            for ax in self.axes[:-1].flat:
+                lines = LineCollection(
+                    [[(x, 0.0), (x, 1.0)] for x in ticks],
+                    transform=ax.get_xaxis_transform(),
+                    colors=rcParams["grid.color"],
+                    linewidths=rcParams["grid.linewidth"],
+                    linestyles=rcParams["grid.linestyle"],
+                    alpha=0.3,
+                    zorder=1.5,
+                )
+                added.append(ax.add_collection(lines, autolim=False))
             if title:
                 added.append(self.figure.suptitle(title))
             # 1300 x 900 pixels (one limb); zlib level 1: a figure of both limbs 0.30 s instead of 0.35 s
