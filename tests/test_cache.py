@@ -325,9 +325,9 @@ def test_exported_programs_are_loaded_one_thread_at_a_time(tmp_path, monkeypatch
 
 def test_a_stored_program_is_marked_by_whether_it_calls_lapack(tmp_path, monkeypatch):
     """The mark that decides whether loading a program sets up JAX's LAPACK kernels: a program
-    with a LAPACK factorisation (``jnp.linalg.solve``) is marked, one without is not, though the
-    word is in its source locations (this test's name), and the mark agrees with the custom calls
-    of the module's text."""
+    with a LAPACK factorisation (``jnp.linalg.solve``) is marked, one without is not (though the
+    word can be in its source locations: this test's name), and the mark agrees with the custom
+    calls of the module's text."""
     import jax.numpy as jnp
 
     from gojax import _cache
@@ -346,4 +346,3 @@ def test_a_stored_program_is_marked_by_whether_it_calls_lapack(tmp_path, monkeyp
         exported, lapack = _cache._load(entry)
         assert lapack is calls
         assert ("stablehlo.custom_call @lapack_" in exported.mlir_module()) is calls
-        assert b"lapack" in exported.mlir_module_serialized  # the name of this test, in its locations

@@ -161,7 +161,7 @@ class _Panels:
                 lo, hi = float(np.min(t)), float(np.max(t))
                 self.axes[0, 0].set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
             # the vertical grid lines of the rows above the bottom one, whose time axes are not drawn
-            # (they had only tick marks and these lines to draw, a fifth of a figure's time): at the
+            # (they had only tick marks and these lines to draw: about 8 % of a figure's time), at the
             # bottom row's time ticks, in the grid's style and place (under the curves)
             bottom = self.axes[-1, 0]
             lo, hi = sorted(bottom.get_xlim())
