@@ -452,7 +452,7 @@ def preload_programs(labels, quick: bool | None = None) -> list[str]:
             continue
         name, key = entry
         level_quick = _tiers.under_limit(tiers, label) if quick is None else quick
-        level_quick = level_quick and key not in tiers["optimised"] and key not in _tiers.OPTIMISED
+        level_quick = level_quick and not _tiers.optimised_ready(key, key in _PROGRAMS, folder, tiers)
         slot = key + _tiers.QUICK_SLOT if level_quick else key
         with _key_lock(slot):
             if slot not in _PROGRAMS:

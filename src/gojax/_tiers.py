@@ -64,7 +64,7 @@ def take_quick(label: str, frames: int, folder: Path | None, stored_key: str | N
         return False
     if not under_limit(tiers, label, frames):
         return False
-    tiers["quick_frames"][label] += int(frames)
+    tiers["quick_frames"][label] = tiers["quick_frames"].get(label, 0) + int(frames)
     if folder is not None:
         write(folder, tiers)
     return True
@@ -73,14 +73,19 @@ def take_quick(label: str, frames: int, folder: Path | None, stored_key: str | N
 def under_limit(tiers: dict, label: str, frames: int = 0) -> bool:
     """Whether the frames counted for ``label`` in ``tiers`` (:func:`read`), plus ``frames``, stay
     under :data:`TIER_FRAMES` (an unreadable count: not)."""
-    done = tiers["quick_frames"].setdefault(label, 0)
+    done = tiers["quick_frames"].get(label, 0)
     return isinstance(done, int) and done + frames < TIER_FRAMES
 
 
-def optimised_ready(key: str, in_memory: bool, folder: Path | None) -> bool:
+def optimised_ready(key: str, in_memory: bool, folder: Path | None, tiers: dict | None = None) -> bool:
     """Whether the optimised program of ``key`` is ready: ``in_memory``, compiled in this process,
-    or noted in ``folder`` as compiled by an earlier one."""
-    return in_memory or key in OPTIMISED or (folder is not None and key in read(folder)["optimised"])
+    or noted in ``folder`` as compiled by an earlier one (``tiers``: its state, when already
+    :func:`read`)."""
+    if in_memory or key in OPTIMISED:
+        return True
+    if tiers is None:
+        tiers = read(folder) if folder is not None else {"optimised": []}
+    return key in tiers["optimised"]
 
 
 def note_optimised(folder: Path, key: str) -> None:
