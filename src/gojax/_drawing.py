@@ -164,8 +164,8 @@ class _Panels:
             # (they had only tick marks and these lines to draw: about 8 % of a figure's time), at the
             # bottom row's time ticks, in the grid's style and place (under the curves)
             bottom = self.axes[-1, 0]
-            lo, hi = sorted(bottom.get_xlim())
-            ticks = [x for x in bottom.xaxis.get_majorticklocs() if lo <= x <= hi]
+            left, right = sorted(bottom.get_xlim())
+            ticks = [x for x in bottom.xaxis.get_majorticklocs() if left <= x <= right]
             for ax in self.axes[:-1].flat:
                 lines = LineCollection(
                     [[(x, 0.0), (x, 1.0)] for x in ticks],
