@@ -208,6 +208,61 @@ def test_missing_markers_get_zero_weight_and_are_reported():
     assert "too few" in sol.report() or "fewer than 3" in sol.report()
 
 
+def test_frames_without_enough_markers_are_reported_without_being_solved(monkeypatch):
+    """A trial of 300 frames of which 200 have only two foot markers: those frames are reported as
+    TOO_FEW_MARKERS (NaN coordinates, residuals and multipliers, no step) and cost no chunk: the
+    100 others are solved in one call of the 256-frame program instead of two, with the same
+    solution as when they are solved alone; and a trial with no frame to solve runs no program."""
+    from gojax.solver import _solve
+
+    model, trial, truth = gj.synthetic.walking_trial(joints="SHS", n_frames=300, seed=4)
+    markers = trial.select(model.marker_labels).copy()
+    foot = [i for i, s in enumerate(model.marker_segment) if s == gj.FOOT]
+    short = np.r_[0:120, 160:240]  # two runs of frames with two foot markers
+    markers[np.ix_(short, foot[2:])] = np.nan
+    calls = []
+    real_chunk = _solve._solve_chunk
+    monkeypatch.setattr(_solve, "_solve_chunk", lambda *a, **k: calls.append(a[2].shape[0]) or real_chunk(*a, **k))
+    sol = gj.solve(model, markers)
+    assert calls == [256]  # one chunk, not ceil(300 / 256) = 2
+    res = np.asarray(sol.result)
+    np.testing.assert_array_equal(np.flatnonzero(res == TOO_FEW_MARKERS), short)
+    solved = np.setdiff1d(np.arange(300), short)
+    assert np.all(res[solved] == SUCCESS)
+    for name in ("q", "constraint_residual", "marker_residual", "multipliers"):
+        assert np.all(np.isnan(np.asarray(getattr(sol, name))[short])), name
+    assert np.all(np.asarray(sol.steps)[short] == 0) and not np.any(np.asarray(sol.converged)[short])
+    alone = gj.solve(model, markers[solved])
+    for name in ("q", "result", "steps", "constraint_residual", "marker_residual", "multipliers"):
+        np.testing.assert_array_equal(np.asarray(getattr(sol, name))[solved], np.asarray(getattr(alone, name)), name)
+    np.testing.assert_allclose(np.asarray(sol.q)[solved], truth.q[solved], atol=1e-8)
+    calls.clear()
+    none = gj.solve(model, markers[short])
+    assert calls == [] and np.all(np.asarray(none.result) == TOO_FEW_MARKERS)
+    assert np.asarray(none.q).shape == (200, model.n_segments, 12)
+    assert np.asarray(none.marker_residual).shape == (200, model.n_markers)
+    assert np.asarray(none.multipliers).shape == (200, model.n_constraints)
+
+
+def test_the_frames_solved_are_those_the_initial_pose_can_determine():
+    """The host's count of each segment's visible markers (which frames gj.solve sends to the
+    program) agrees with the program's own test of the initial pose on a trial with markers
+    missing at random (none collinear), at several rates of missing markers."""
+    from gojax.solver import frames_with_enough_markers, initial_guess
+
+    model, trial, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=200, seed=6)
+    rng = np.random.default_rng(0)
+    for rate in (0.1, 0.3, 0.5):
+        markers = trial.select(model.marker_labels).copy()
+        markers[rng.random(markers.shape[:2]) < rate] = np.nan
+        seen = np.all(np.isfinite(markers), axis=-1)
+        weights = np.where(seen, np.asarray(model.marker_weights), 0.0)
+        _, determined = initial_guess(model, jnp.asarray(np.nan_to_num(markers)), jnp.asarray(weights))
+        want = np.all(np.asarray(determined), axis=-1)
+        assert 0 < want.sum() < want.size, rate
+        np.testing.assert_array_equal(frames_with_enough_markers(model, markers), want)
+
+
 def test_not_converged_is_reported_not_hidden():
     model, trial, _ = gj.synthetic.walking_trial(joints="UHS", n_frames=10, noise_mm=2.0, sta_mm=10.0)
     sol = gj.solve(model, trial, gj.Solver(method=gj.KKTNewton(max_steps=1), fallback=()))

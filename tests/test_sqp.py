@@ -168,20 +168,28 @@ def test_the_fallback_runs_only_for_the_frames_that_need_it():
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.booleans(), min_size=1, max_size=40), st.lists(st.integers(1, 39), max_size=3))
-def test_nearest_converged_frame_by_brute_force(converged, cuts):
+@given(
+    st.lists(st.booleans(), min_size=1, max_size=40),
+    st.lists(st.integers(1, 39), max_size=3),
+    st.lists(st.integers(1, 4), min_size=40, max_size=40),
+)
+def test_nearest_converged_frame_by_brute_force(converged, cuts, gaps):
     """The start of a fallback frame: the nearest converged frame of its own trial, the earlier
-    one on a tie, -1 where its trial has none; against a search over every pair of frames."""
+    one on a tie, -1 where its trial has none; against a search over every pair of frames, with
+    the frames next to each other and with frames left out between them (``positions``: a frame
+    with too few markers is not solved, and "nearest" is measured in the trial's own frames)."""
     from gojax.solver._solve import nearest_converged
 
     ok = np.asarray(converged)
     starts = tuple(sorted({0} | {c for c in cuts if c < ok.size}))
     trial = np.searchsorted(np.asarray(starts), np.arange(ok.size), side="right")
-    want = []
-    for i in range(ok.size):
-        cands = [j for j in range(ok.size) if ok[j] and trial[j] == trial[i]]
-        want.append(min(cands, key=lambda j: (abs(j - i), j)) if cands else -1)
-    np.testing.assert_array_equal(nearest_converged(ok, starts), want)
+    for positions in (None, np.cumsum(gaps[: ok.size])):
+        pos = np.arange(ok.size) if positions is None else positions
+        want = []
+        for i in range(ok.size):
+            cands = [j for j in range(ok.size) if ok[j] and trial[j] == trial[i]]
+            want.append(min(cands, key=lambda j: (abs(pos[j] - pos[i]), j)) if cands else -1)
+        np.testing.assert_array_equal(nearest_converged(ok, starts, positions), want)
 
 
 def test_a_run_of_hard_frames_is_solved_from_its_ends_inwards(monkeypatch):

@@ -25,7 +25,7 @@ from .._cache import (
 )
 from ._core import solve_arrays, take_where
 from ._implicit import implicit_solution
-from ._initial import MIN_MARKERS, initial_guess, initial_pose, kabsch_rotation
+from ._initial import MIN_MARKERS, frames_with_enough_markers, initial_guess, initial_pose, kabsch_rotation
 from ._joint_jacobians import group_jacobians, joint_groups, joint_jacobian
 from ._markers import MissingMarkersWarning, as_marker_array
 from ._moments import MarkerMoments, marker_moments
@@ -44,7 +44,7 @@ __all__ = [
     # the pieces below it
     "as_marker_array", "solve_arrays", "take_where", "implicit_solution", "kkt_residual", "kkt_frame", "al_frame",
     "batched", "padded_model", "pad_markers", "frame_sharding", "MarkerMoments", "marker_moments",
-    "MIN_MARKERS", "initial_guess", "initial_pose", "kabsch_rotation", "solve_sqp", "project_to_rigid",
+    "MIN_MARKERS", "frames_with_enough_markers", "initial_guess", "initial_pose", "kabsch_rotation", "solve_sqp", "project_to_rigid",
     "full_multipliers", "joint_jacobian", "joint_groups", "group_jacobians", "marker_gradient_hessian",
     # the compilation and program caches and the memory-map guard
     "enable_compilation_cache", "default_cache_dir", "run_program", "program_folder", "memory_maps",

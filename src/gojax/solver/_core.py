@@ -166,6 +166,8 @@ def solve_arrays(
     q = jnp.where(frame_ok[:, None, None], q, jnp.nan)
     cres = jnp.where(frame_ok, cres, jnp.nan)
     mres = jnp.where(frame_ok[:, None] & visible, mres, jnp.nan)
+    lam = jnp.where(frame_ok[:, None], lam, jnp.nan)
+    steps = jnp.where(frame_ok, steps, 0)  # the stand-in's steps are no frame's
     return Solution(
         q=q,
         converged=code == SUCCESS,

@@ -27,11 +27,26 @@ from ..geometry import _natural as natural
 from ..model._model import Model
 from ._moments import MarkerMoments, marker_moments
 
-__all__ = ["initial_guess", "initial_pose", "kabsch_rotation", "MIN_MARKERS"]
+__all__ = ["initial_guess", "initial_pose", "kabsch_rotation", "MIN_MARKERS", "frames_with_enough_markers"]
 
 #: Markers a segment needs in a frame for its pose to be determined from them.
 MIN_MARKERS = 3
 JACOBI_SWEEPS = 8
+
+
+def frames_with_enough_markers(model: Model, markers: np.ndarray) -> np.ndarray:
+    """``[F]`` bool, on the host: the frames of ``markers [F, M, 3]`` (the model's marker order,
+    NaN missing) in which every segment has at least :data:`MIN_MARKERS` visible markers of
+    positive weight. The other frames cannot be posed (:func:`initial_pose` finds them too, and
+    also the frames whose markers are collinear): :func:`gojax.solve` reports them as
+    ``TOO_FEW_MARKERS`` without solving them."""
+    markers = np.asarray(markers)
+    seen = np.all(np.isfinite(markers), axis=-1) & (np.asarray(model.marker_weights) > 0)[None, :]  # [F, M]
+    segment = np.asarray(model.marker_segment, int)
+    counts = np.zeros((markers.shape[0], model.n_segments), int)
+    for s in range(model.n_segments):
+        counts[:, s] = np.count_nonzero(seen[:, segment == s], axis=-1)
+    return np.all(counts >= MIN_MARKERS, axis=-1)
 
 
 def _jacobi_eigh3(A):

@@ -64,10 +64,12 @@ class Solution(eqx.Module):
             where ``result == TOO_FEW_MARKERS``.
         converged: ``[F]`` bool, ``result == SUCCESS``.
         result: ``[F]`` int result code (:data:`RESULT_NAMES`).
-        steps: ``[F]`` iterations taken, over all the methods that ran on the frame.
+        steps: ``[F]`` iterations taken, over all the methods that ran on the frame (0 where
+            ``result == TOO_FEW_MARKERS``: such a frame is not solved).
         constraint_residual: ``[F]`` max ``|Phi|`` over all constraints (mixed units: m, m^2, 1).
         marker_residual: ``[F, M]`` measured-to-model distance (metres), NaN where missing.
-        multipliers: ``[F, C]`` Lagrange multipliers of the constraints.
+        multipliers: ``[F, C]`` Lagrange multipliers of the constraints (NaN where
+            ``result == TOO_FEW_MARKERS``).
         used_fallback: ``[F]`` bool, frames that the main method did not converge on and that
             the fallback methods (:attr:`gojax.Solver.fallback`) solved again.
         timing: :class:`Timing` of the call (None inside ``jax.jit``).

@@ -7,8 +7,10 @@
 2. for a model with a parallel mechanism, a few first steps with spherical knee and ankle
    that start the final solve (:attr:`Solver.staged`, in the same compiled program), so
    that no frame lands on a wrong assembly branch;
-3. the trial cut into chunks of a fixed number of frames (:class:`Padding`, the last chunk
-   padded) and its markers laid out in fixed slots per segment, so that trials of any
+3. the frames in which a segment has fewer than three visible markers left out (reported as
+   ``TOO_FEW_MARKERS``, not solved), the others cut into chunks of a fixed number of frames
+   (:class:`Padding`, the last chunk padded) and the markers laid out in fixed slots per
+   segment, so that trials of any
    length and marker set share one compiled program per joint model, kept by the program
    cache (:func:`gojax.solver.run_program`: traced once per process, and with the
    persistent cache on, loaded by later processes instead of traced; :func:`warm_up`);
@@ -44,6 +46,7 @@ from .._config import float64
 from .._errors import InputError
 from ..model._model import Model
 from ._core import is_staged, solve_arrays
+from ._initial import frames_with_enough_markers
 from ._markers import as_marker_array
 from ._padding import pad_markers, padded_model
 from ._results import SUCCESS, TOO_FEW_MARKERS, Solution, Timing
@@ -158,11 +161,12 @@ def _fallback_settings(solver: Solver, model: Model, started: bool = True) -> li
 
 
 def _concrete(
-    model: Model, solver: Solver, markers: np.ndarray, q_init, sharding, chunk: int, starts=(0,)
+    model: Model, solver: Solver, markers: np.ndarray, q_init, sharding, chunk: int, starts=(0,), positions=None
 ) -> tuple[Solution, int]:
     """The solve of concrete (padded) arrays, ``chunk`` frames per call of one compiled
     program (``markers`` has a multiple of ``chunk`` frames), then the fallback methods on
-    the frames that need them (``starts``: the first frame of each trial in ``markers``).
+    the frames that need them (``starts``: the first frame of each trial in ``markers``;
+    ``positions``: each frame's place in its trial, :func:`nearest_converged`).
     Returns the solution and the number of frames the fallback re-solved."""
     main = _main_settings(solver)
     label = program_label(model.joint_models, main, chunk, q_init is not None)  # once: it reads every joint
@@ -171,7 +175,7 @@ def _concrete(
     for a in range(0, markers.shape[0], chunk):  # dispatched asynchronously, one after the other
         q = None if q_init is None else q_init[a : a + chunk]
         parts.append(_solve_chunk(model, main, markers[a : a + chunk], q, sharding, label, quick))
-    return _fallback(model, solver, _join(parts, sharding is None), markers, q_init, starts)
+    return _fallback(model, solver, _join(parts, sharding is None), markers, q_init, starts, positions)
 
 
 def _join(parts: list[Solution], host: bool) -> Solution:
@@ -182,19 +186,25 @@ def _join(parts: list[Solution], host: bool) -> Solution:
     return parts[0] if len(parts) == 1 else jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *parts)
 
 
-def nearest_converged(converged: np.ndarray, starts=(0,)) -> np.ndarray:
+def nearest_converged(converged: np.ndarray, starts=(0,), positions: np.ndarray | None = None) -> np.ndarray:
     """For every frame, the index of the nearest converged frame of the same trial (the
     earlier one on a tie; -1 where the trial has none). ``converged`` ``[F]`` bool; ``starts``:
-    the first frame of each trial laid end to end."""
+    the first frame of each trial laid end to end; ``positions`` ``[F]`` (increasing within a
+    trial): each frame's place in its trial, where frames were left out between them (default:
+    ``arange(F)``), by which "nearest" is measured."""
     F = converged.size
+    pos = np.arange(F) if positions is None else np.asarray(positions)
     out = np.full(F, -1)
     for a, b in zip(starts, list(starts[1:]) + [F]):
         ok = np.asarray(converged[a:b], bool)
-        i = np.arange(b - a)
+        i, p = np.arange(b - a), pos[a:b]
         before = np.maximum.accumulate(np.where(ok, i, -1))  # the last converged at or before i
         after = np.minimum.accumulate(np.where(ok, i, b - a)[::-1])[::-1]  # the first at or after
-        earlier = (before >= 0) & ((after >= b - a) | (i - before <= after - i))
-        out[a:b] = np.where(earlier, before + a, np.where(after < b - a, after + a, -1))
+        has_after = after < b - a
+        d_before = p - p[np.maximum(before, 0)]
+        d_after = p[np.minimum(after, b - a - 1)] - p
+        earlier = (before >= 0) & (~has_after | (d_before <= d_after))
+        out[a:b] = np.where(earlier, before + a, np.where(has_after, after + a, -1))
     return out
 
 
@@ -203,13 +213,16 @@ def _to_resolve(result: np.ndarray) -> np.ndarray:
     return (result != SUCCESS) & (result != TOO_FEW_MARKERS)
 
 
-def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init, starts=(0,)) -> tuple[Solution, int]:
+def _fallback(
+    model, solver: Solver, sol: Solution, markers: np.ndarray, q_init, starts=(0,), positions=None
+) -> tuple[Solution, int]:
     """Re-solve the frames that ``sol`` did not converge on (and that have markers) with
     ``solver.fallback`` (:func:`_fallback_round`), :data:`FALLBACK_CHUNK` frames per call of
     each method's compiled program.
 
     Each starts from the solution of the nearest converged frame of its trial (``starts``: the
-    first frame of each trial in ``markers``): where the fast method's Gauss-Newton steps do
+    first frame of each trial in ``markers``; ``positions``: each frame's place in its trial,
+    where frames were left out): where the fast method's Gauss-Newton steps do
     not converge (large multipliers: their neglected curvature), the fallback's Newton steps
     converge quadratically from there, while from the frame's own guess they can wander onto
     another assembly of a parallel mechanism. A frame of a trial without a converged frame
@@ -224,7 +237,7 @@ def _fallback(model, solver: Solver, sol: Solution, markers: np.ndarray, q_init,
     used = np.zeros(res.size, bool)
     tried = np.full(res.size, -2)  # the frame each one last started from (-1: its own guess)
     while need.size:
-        near = nearest_converged(res == SUCCESS, starts)[need]
+        near = nearest_converged(res == SUCCESS, starts, positions)[need]
         fresh = near != tried[need]  # a start not tried yet
         need, near = need[fresh], near[fresh]
         if need.size == 0:
@@ -310,6 +323,31 @@ def _fallback_chunks(model, settings: Solver, markers, q_start, compilation: str
         for a in range(0, pad.size, FALLBACK_CHUNK)
     ]
     return jax.tree_util.tree_map(lambda x: np.array(x[:k]), _join(parts, True))
+
+
+def _with_unsolved_frames(sol: Solution | None, kept, total: int, n_segments: int, width: int, n_constraints: int):
+    """The solution of ``total`` frames, from ``sol``, that of the frames ``kept`` (in their
+    order, padding frames after them; None: no frame kept): every other frame reported as
+    ``TOO_FEW_MARKERS``, with NaN coordinates, residuals and multipliers and no step, as
+    :func:`solve_arrays` reports the frames it cannot pose. Numpy arrays."""
+    fill = {
+        "q": (np.nan, (n_segments, 12), float),
+        "converged": (False, (), bool),
+        "result": (TOO_FEW_MARKERS, (), np.int32),
+        "steps": (0, (), np.int32),
+        "constraint_residual": (np.nan, (), float),
+        "marker_residual": (np.nan, (width,), float),
+        "multipliers": (np.nan, (n_constraints,), float),
+        "used_fallback": (False, (), bool),
+    }
+    arrays = {}
+    for name in _SOLUTION_ARRAYS:
+        value, shape, dtype = fill[name]
+        a = np.full((total,) + shape, value, dtype)
+        if sol is not None:
+            a[kept] = np.asarray(getattr(sol, name))[: kept.size]
+        arrays[name] = a
+    return Solution(**arrays)
 
 
 def _cut(sol: Solution, a: int, b: int, order: np.ndarray | None) -> Solution:
@@ -404,18 +442,30 @@ def _solve_marker_arrays(model_list, markers: list, solver: Solver, devices, q_i
             order = np.argsort(np.where(index >= 0, index, np.iinfo(int).max))[: model.n_markers]
         counts = [markers[k].shape[0] for k in members]
         total = sum(counts)
-        if solver.padding.frames:  # fixed-size chunks, the last one padded: one program for any length
-            chunk = solver.padding.chunk_frames * n_dev
-            n = -(-total // chunk) * chunk
-        else:  # the whole trial in one call, unpadded (but for the device count)
-            n = chunk = -(-total // n_dev) * n_dev
-        m_all = pad_markers(np.concatenate([markers[k] for k in members]), index, n)
+        m_cat = np.concatenate([markers[k] for k in members])
+        # frames in which a segment has too few markers are not solved (TOO_FEW_MARKERS): a
+        # trial's frames without enough markers cost no chunk (Plug-in Gait trials often have many)
+        kept = np.flatnonzero(frames_with_enough_markers(model, m_cat))
         q0 = q_inits[members[0]]
-        if q0 is not None:
-            q0 = jnp.concatenate([q0, jnp.full((n - total,) + q0.shape[1:], jnp.nan)])
-        starts = tuple(int(b) for b in np.cumsum([0] + counts[:-1]))
-        sol, n_fallback = _concrete(solve_model, solver, m_all, q0, sharding, chunk, starts)
-        jax.block_until_ready(sol.q)
+        starts_all = np.cumsum([0] + counts[:-1])
+        if kept.size:
+            if solver.padding.frames:  # fixed-size chunks, the last one padded: one program for any length
+                chunk = solver.padding.chunk_frames * n_dev
+                n = -(-kept.size // chunk) * chunk
+            else:  # the whole trial in one call, unpadded (but for the device count)
+                n = chunk = -(-kept.size // n_dev) * n_dev
+            m_all = pad_markers(m_cat[kept], index, n)
+            if q0 is not None:
+                q0 = jnp.concatenate([jnp.asarray(q0)[kept], jnp.full((n - kept.size,) + q0.shape[1:], jnp.nan)])
+            starts = tuple(int(b) for b in np.searchsorted(kept, starts_all))
+            positions = np.concatenate([kept, total + np.arange(n - kept.size)])
+            sol, n_fallback = _concrete(solve_model, solver, m_all, q0, sharding, chunk, starts, positions)
+            jax.block_until_ready(sol.q)
+        else:
+            sol, n_fallback = None, 0
+        if kept.size < total:
+            width = model.n_markers if index is None else index.size
+            sol = _with_unsolved_frames(sol, kept, total, model.n_segments, width, model.n_constraints)
         timing = Timing(
             seconds=time.perf_counter() - t0,
             compile_seconds=getattr(_compile_clock, "seconds", 0.0),
