@@ -178,7 +178,7 @@ def test_nearest_converged_frame_by_brute_force(converged, cuts, gaps):
     one on a tie, -1 where its trial has none; against a search over every pair of frames, with
     the frames next to each other and with frames left out between them (``positions``: a frame
     with too few markers is not solved, and "nearest" is measured in the trial's own frames)."""
-    from gojax.solver._solve import nearest_converged
+    from gojax.solver._trial_frames import nearest_converged
 
     ok = np.asarray(converged)
     starts = tuple(sorted({0} | {c for c in cuts if c < ok.size}))

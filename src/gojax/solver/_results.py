@@ -108,3 +108,7 @@ class Solution(eqx.Module):
         if np.any(np.isfinite(mr)):
             lines.append(f"marker RMS {1e3 * np.sqrt(np.nanmean(mr**2)):.2f} mm (converged frames)")
         return "; ".join(lines)
+
+
+#: The per-frame array fields of :class:`Solution` (all but ``timing``), in their order.
+_SOLUTION_ARRAYS = tuple(f.name for f in dataclasses.fields(Solution) if f.name != "timing")

@@ -49,8 +49,9 @@ from ._core import is_staged, solve_arrays
 from ._initial import frames_with_enough_markers
 from ._markers import as_marker_array
 from ._padding import pad_markers, padded_model
-from ._results import SUCCESS, TOO_FEW_MARKERS, Solution, Timing
+from ._results import _SOLUTION_ARRAYS, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import Solver
+from ._trial_frames import nearest_converged, with_unsolved_frames
 
 __all__ = ["solve", "warm_up", "frame_sharding", "FALLBACK_CHUNK", "program_label", "main_program_labels"]
 
@@ -89,9 +90,6 @@ def frame_sharding(devices=None) -> NamedSharding:
 
 def _traced(*trees) -> bool:
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(trees))
-
-
-_SOLUTION_ARRAYS = tuple(f.name for f in dataclasses.fields(Solution) if f.name != "timing")
 
 
 def _solve_program(static, dynamic) -> tuple:
@@ -184,28 +182,6 @@ def _join(parts: list[Solution], host: bool) -> Solution:
     if host:
         return jax.tree_util.tree_map(lambda *x: np.concatenate([np.asarray(a) for a in x]), *parts)
     return parts[0] if len(parts) == 1 else jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *parts)
-
-
-def nearest_converged(converged: np.ndarray, starts=(0,), positions: np.ndarray | None = None) -> np.ndarray:
-    """For every frame, the index of the nearest converged frame of the same trial (the
-    earlier one on a tie; -1 where the trial has none). ``converged`` ``[F]`` bool; ``starts``:
-    the first frame of each trial laid end to end; ``positions`` ``[F]`` (increasing within a
-    trial): each frame's place in its trial, where frames were left out between them (default:
-    ``arange(F)``), by which "nearest" is measured."""
-    F = converged.size
-    pos = np.arange(F) if positions is None else np.asarray(positions)
-    out = np.full(F, -1)
-    for a, b in zip(starts, list(starts[1:]) + [F]):
-        ok = np.asarray(converged[a:b], bool)
-        i, p = np.arange(b - a), pos[a:b]
-        before = np.maximum.accumulate(np.where(ok, i, -1))  # the last converged at or before i
-        after = np.minimum.accumulate(np.where(ok, i, b - a)[::-1])[::-1]  # the first at or after
-        has_after = after < b - a
-        d_before = p - p[np.maximum(before, 0)]
-        d_after = p[np.minimum(after, b - a - 1)] - p
-        earlier = (before >= 0) & (~has_after | (d_before <= d_after))
-        out[a:b] = np.where(earlier, before + a, np.where(has_after, after + a, -1))
-    return out
 
 
 def _to_resolve(result: np.ndarray) -> np.ndarray:
@@ -325,31 +301,6 @@ def _fallback_chunks(model, settings: Solver, markers, q_start, compilation: str
     return jax.tree_util.tree_map(lambda x: np.array(x[:k]), _join(parts, True))
 
 
-def _with_unsolved_frames(sol: Solution | None, kept, total: int, n_segments: int, width: int, n_constraints: int):
-    """The solution of ``total`` frames, from ``sol``, that of the frames ``kept`` (in their
-    order, padding frames after them; None: no frame kept): every other frame reported as
-    ``TOO_FEW_MARKERS``, with NaN coordinates, residuals and multipliers and no step, as
-    :func:`solve_arrays` reports the frames it cannot pose. Numpy arrays."""
-    fill = {
-        "q": (np.nan, (n_segments, 12), float),
-        "converged": (False, (), bool),
-        "result": (TOO_FEW_MARKERS, (), np.int32),
-        "steps": (0, (), np.int32),
-        "constraint_residual": (np.nan, (), float),
-        "marker_residual": (np.nan, (width,), float),
-        "multipliers": (np.nan, (n_constraints,), float),
-        "used_fallback": (False, (), bool),
-    }
-    arrays = {}
-    for name in _SOLUTION_ARRAYS:
-        value, shape, dtype = fill[name]
-        a = np.full((total,) + shape, value, dtype)
-        if sol is not None:
-            a[kept] = np.asarray(getattr(sol, name))[: kept.size]
-        arrays[name] = a
-    return Solution(**arrays)
-
-
 def _cut(sol: Solution, a: int, b: int, order: np.ndarray | None) -> Solution:
     """Frames ``a:b`` of ``sol``, markers back in the model's order; JAX arrays."""
     sol = jax.tree_util.tree_map(lambda x: x[a:b], sol)
@@ -465,7 +416,7 @@ def _solve_marker_arrays(model_list, markers: list, solver: Solver, devices, q_i
             sol, n_fallback = None, 0
         if kept.size < total:
             width = model.n_markers if index is None else index.size
-            sol = _with_unsolved_frames(sol, kept, total, model.n_segments, width, model.n_constraints)
+            sol = with_unsolved_frames(sol, kept, total, model.n_segments, width, model.n_constraints)
         timing = Timing(
             seconds=time.perf_counter() - t0,
             compile_seconds=getattr(_compile_clock, "seconds", 0.0),
