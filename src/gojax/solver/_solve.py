@@ -10,10 +10,10 @@
 3. the frames in which a segment has fewer than three visible markers left out (reported as
    ``TOO_FEW_MARKERS``, not solved), the others cut into chunks of a fixed number of frames
    (:class:`Padding`, the last chunk padded) and the markers laid out in fixed slots per
-   segment, so that trials of any
-   length and marker set share one compiled program per joint model, kept by the program
-   cache (:func:`gojax.solver.run_program`: traced once per process, and with the
-   persistent cache on, loaded by later processes instead of traced; :func:`warm_up`);
+   segment, so that trials of any length and marker set share one compiled program per joint
+   model, kept by the program cache (:func:`gojax.solver.run_program`: traced once per
+   process, and with the persistent cache on, loaded by later processes instead of traced;
+   :func:`warm_up`);
 4. the fast method on every frame and, outside ``jax.jit``, the fallback methods, each a
    program compiled and run only on the frames the methods before it left, each frame
    started from the solution of the nearest converged frame of its trial (inside
