@@ -244,6 +244,27 @@ def test_frames_without_enough_markers_are_reported_without_being_solved(monkeyp
     assert np.asarray(none.multipliers).shape == (200, model.n_constraints)
 
 
+def test_trials_solved_together_skip_their_short_frames_as_alone():
+    """Three trials in one call (one of them with no frame to solve, the others with runs of
+    frames short of markers): each gets the solution it gets alone, frame for frame; the
+    short frames are reported in the trial they belong to."""
+    model, trial, _ = gj.synthetic.walking_trial(joints="SHS", n_frames=90, seed=5)
+    markers = trial.select(model.marker_labels)
+    foot = [i for i, s in enumerate(model.marker_segment) if s == gj.FOOT]
+    a, b, c = markers[:40].copy(), markers[40:55].copy(), markers[55:].copy()
+    a[np.ix_(np.r_[5:12, 30:40], foot[2:])] = np.nan
+    b[:, foot[2:]] = np.nan  # no frame of this trial can be posed
+    c[np.ix_(np.r_[0:3], foot[2:])] = np.nan
+    together = gj.solve(model, [a, b, c])
+    for m, sol in zip((a, b, c), together):
+        alone = gj.solve(model, m)
+        for name in ("q", "result", "steps", "constraint_residual", "multipliers"):
+            np.testing.assert_array_equal(np.asarray(getattr(sol, name)), np.asarray(getattr(alone, name)), name)
+    np.testing.assert_array_equal(np.flatnonzero(np.asarray(together[0].result) == TOO_FEW_MARKERS), np.r_[5:12, 30:40])
+    assert np.all(np.asarray(together[1].result) == TOO_FEW_MARKERS)
+    np.testing.assert_array_equal(np.flatnonzero(np.asarray(together[2].result) == TOO_FEW_MARKERS), [0, 1, 2])
+
+
 def test_the_frames_solved_are_those_the_initial_pose_can_determine():
     """The host's count of each segment's visible markers (which frames gj.solve sends to the
     program) agrees with the program's own test of the initial pose on a trial with markers
