@@ -242,6 +242,11 @@ def test_frames_without_enough_markers_are_reported_without_being_solved(monkeyp
     assert np.asarray(none.q).shape == (200, model.n_segments, 12)
     assert np.asarray(none.marker_residual).shape == (200, model.n_markers)
     assert np.asarray(none.multipliers).shape == (200, model.n_constraints)
+    # a parallel-mechanism model's spherical first stage did not run either, and is not reported as run
+    pps = gj.synthetic.subject_model("PPS")
+    unposed = gj.solve(pps, np.full((5, pps.n_markers, 3), np.nan))
+    assert calls == [] and not unposed.timing.staged
+    assert np.all(np.asarray(unposed.result) == TOO_FEW_MARKERS)
 
 
 def test_trials_solved_together_skip_their_short_frames_as_alone():

@@ -392,13 +392,14 @@ def _solve_marker_arrays(model_list, markers: list, solver: Solver, devices, q_i
             solve_model, index = padded_model(model, solver.padding.marker_slots)
             order = np.argsort(np.where(index >= 0, index, np.iinfo(int).max))[: model.n_markers]
         counts = [markers[k].shape[0] for k in members]
-        total = sum(counts)
+        bounds = np.cumsum([0] + counts)  # each trial's first frame, and the end
+        total = int(bounds[-1])
         m_cat = np.concatenate([markers[k] for k in members])
         # frames in which a segment has too few markers are not solved (TOO_FEW_MARKERS): a
         # trial's frames without enough markers cost no chunk (Plug-in Gait trials often have many)
         kept = np.flatnonzero(frames_with_enough_markers(model, m_cat))
         q0 = q_inits[members[0]]
-        starts_all = np.cumsum([0] + counts[:-1])
+        staged = False  # whether the spherical first stage ran: on the frames solved that q_init does not start
         if kept.size:
             if solver.padding.frames:  # fixed-size chunks, the last one padded: one program for any length
                 chunk = solver.padding.chunk_frames * n_dev
@@ -408,7 +409,8 @@ def _solve_marker_arrays(model_list, markers: list, solver: Solver, devices, q_i
             m_all = pad_markers(m_cat[kept], index, n)
             if q0 is not None:
                 q0 = jnp.concatenate([jnp.asarray(q0)[kept], jnp.full((n - kept.size,) + q0.shape[1:], jnp.nan)])
-            starts = tuple(int(b) for b in np.searchsorted(kept, starts_all))
+            staged = is_staged(model, solver) and (q0 is None or not bool(np.all(np.isfinite(q0[: kept.size]))))
+            starts = tuple(int(b) for b in np.searchsorted(kept, bounds[:-1]))
             positions = np.concatenate([kept, total + np.arange(n - kept.size)])
             sol, n_fallback = _concrete(solve_model, solver, m_all, q0, sharding, chunk, starts, positions)
             jax.block_until_ready(sol.q)
@@ -420,10 +422,9 @@ def _solve_marker_arrays(model_list, markers: list, solver: Solver, devices, q_i
         timing = Timing(
             seconds=time.perf_counter() - t0,
             compile_seconds=getattr(_compile_clock, "seconds", 0.0),
-            staged=is_staged(model, solver) and (q0 is None or not bool(np.all(np.isfinite(q_inits[members[0]])))),
+            staged=staged,
             fallback_frames=n_fallback,
         )
-        bounds = np.cumsum([0] + counts)
         for j, k in enumerate(members):
             out[k] = dataclasses.replace(_cut(sol, bounds[j], bounds[j + 1], order), timing=timing)
     return out
