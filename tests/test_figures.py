@@ -50,6 +50,7 @@ def _variants():
         (t2, angle_panels(one, False, "one limb", "gojax")),
         (t, angle_panels(a, True, "first: PPS", "gojax PPS")),  # the first again, after the others
         (t2, angle_panels(one, False, "", "gojax")),
+        (t2, angle_panels(one, False, "one limb", "gojax")),  # one limb again: its colour, not the next
     ]
 
 
@@ -70,6 +71,27 @@ def test_panels_drawn_again_give_the_figure_drawn_on_new_panels(tmp_path):
         new = _drawing.plot_panels(tmp_path / f"new{k}.png", t, *panels).read_bytes()
         assert again[k] == new, f"figure {k} differs when drawn on panels drawn before"
     assert len({again[0], again[1], again[2]}) == 3  # the figures do differ (the check can fail)
+
+
+def test_figures_drawn_over_the_kept_background_are_the_figures_drawn_whole(tmp_path):
+    """The panels' fixed part (backgrounds, titles) is drawn once and every figure is drawn over
+    its pixels; each figure must be the one matplotlib draws whole on a blank canvas, pixel for
+    pixel (an artist drawn over a fixed one, or a fixed one missing, would differ)."""
+    pytest.importorskip("matplotlib")
+    from PIL import Image
+
+    from gojax import _drawing
+
+    _drawing._KEPT_PANELS.clear()
+    for k, (t, (rows, curves, title, size)) in enumerate(_variants()):
+        over = _drawing.plot_panels(tmp_path / f"over{k}.png", t, rows, curves, title, size)
+        whole = _drawing._panels(rows, size, bool(title)).draw(tmp_path / f"whole{k}.png", t, curves, title, whole=True)
+        a, b = (np.asarray(Image.open(p).convert("RGBA")) for p in (over, whole))
+        assert a.shape == b.shape and np.array_equal(a, b), f"figure {k}: {(a != b).any(-1).sum()} pixels differ"
+        fresh = _drawing._Panels(rows, size, bool(title))  # never warmed: drawn whole from the start
+        c = np.asarray(Image.open(fresh.draw(tmp_path / f"fresh{k}.png", t, curves, title, whole=True)).convert("RGBA"))
+        assert np.array_equal(a, c), f"figure {k} differs from the one drawn on new panels"
+        assert (a[..., :3] < 128).any(-1).sum() > 20000  # curves, ticks and titles were drawn (the check can fail)
 
 
 def test_the_worker_prepares_panels_and_draws_the_same_figures(tmp_path):

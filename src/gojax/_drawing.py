@@ -75,7 +75,7 @@ class _Panels:
         from matplotlib.figure import Figure
 
         self.rows = tuple(rows)
-        fig = self.figure = Figure(figsize=size)
+        fig = self.figure = Figure(figsize=size, dpi=100)  # 1300 x 900 pixels (one limb), whatever matplotlibrc says
         FigureCanvasAgg(fig)
         # fixed margins: constrained_layout draws the figure several times over
         top = (0.93 if titled else 0.96) if len(rows) == 3 else (0.94 if titled else 0.965)
@@ -98,11 +98,63 @@ class _Panels:
                 if c > 0:  # no y label: none placed beside the tick labels' boxes at every drawing
                     ax.yaxis.set_label_coords(0.0, 0.5)
         self._xlabels_placed = False
+        # what every figure of the layout has, pixel for pixel: the background, the panels' own
+        # backgrounds and their titles (a quarter of a figure's time); drawn once (_background)
+        self._fixed = [fig.patch] + [a for ax in self.axes.flat for a in (ax.patch, ax.title)]
+        self._background = None
 
     def warm(self) -> None:
-        """Draw the empty panels once (matplotlib's font and tick caches), before a first figure."""
-        self.figure.canvas.draw()
-        self._place_xlabels()
+        """Draw the empty panels once (matplotlib's font and tick caches) and keep their fixed
+        part's pixels, before a first figure."""
+        if self._background is None:
+            self.figure.canvas.draw()
+            self._place_xlabels()
+            self._keep_background()
+
+    def _keep_background(self) -> None:
+        """Keep the pixels of the fixed artists alone (``_fixed``), drawn on nothing else, and
+        take those artists out of the figure's drawing: :meth:`_render` starts every figure
+        from these pixels. The other artists of the panels (axes, tick labels, frames, then
+        each figure's curves) are drawn over them as :meth:`Figure.draw` orders them; no
+        artist of one overlaps a fixed one (the titles sit above their panels, the tick
+        labels beside and below), so the figure is the one drawn whole, pixel for pixel
+        (``tests/test_figures.py``)."""
+        others = [a for ax in self.axes.flat for a in (ax.xaxis, ax.yaxis, *ax.spines.values())]
+        shown = [a.get_visible() for a in others]
+        for a in others:
+            a.set_visible(False)
+        try:
+            self.figure.canvas.draw()
+            self._background = self.figure.canvas.copy_from_bbox(self.figure.bbox)
+        finally:
+            for a, v in zip(others, shown):
+                a.set_visible(v)
+        for a in self._fixed:
+            a.set_visible(False)
+
+    def _render(self, path, whole: bool = False) -> None:
+        """Write the figure as it stands into ``path`` (PNG): the kept background and every
+        artist but the fixed ones drawn over it; ``whole``: every artist drawn on a blank
+        canvas instead (the reference the other must equal)."""
+        from matplotlib.image import imsave
+
+        canvas = self.figure.canvas
+        if whole:
+            for a in self._fixed:
+                a.set_visible(True)
+            try:
+                canvas.draw()
+                self._place_xlabels()
+            finally:
+                for a in self._fixed:
+                    a.set_visible(self._background is None)
+        else:
+            renderer = canvas.get_renderer()
+            canvas.restore_region(self._background)
+            self.figure.draw(renderer)
+        # zlib level 1: a figure of both limbs 0.30 s instead of 0.35 s at level 3 (and 0.46 s
+        # at zlib's default 6), 2 % larger than at level 3 (drawn whole)
+        imsave(path, canvas.buffer_rgba(), format="png", dpi=self.figure.dpi, pil_kwargs={"compress_level": 1})
 
     def _place_xlabels(self) -> None:
         """Keep the time labels where matplotlib's first drawing placed them. It places every
@@ -117,12 +169,14 @@ class _Panels:
             ax.xaxis.set_label_coords(*label.get_position(), transform=label.get_transform())
         self._xlabels_placed = True
 
-    def draw(self, path, time, curves, title: str) -> Path:
-        """Save the panels with ``curves`` (see :func:`plot_panels`) into ``path``; the panels are
-        left as they were built, whatever happens."""
+    def draw(self, path, time, curves, title: str, whole: bool = False) -> Path:
+        """Save the panels with ``curves`` (see :func:`plot_panels`) into ``path`` (``whole``: see
+        :meth:`_render`); the panels are left as they were built, whatever happens."""
         from matplotlib import rcParams
         from matplotlib.collections import LineCollection, PolyCollection
 
+        if not whole:
+            self.warm()  # the background, from the empty panels
         added = []
         t = np.asarray(time, float)
         try:
@@ -133,7 +187,8 @@ class _Panels:
                     for label, colour, angles in curves:
                         y = np.asarray(angles[f"{j}_{a}"], float)
                         # snap=False: a flat line is not rounded to whole pixels, where rounding noise would make it jump
-                        added += ax.plot(t, y, lw=1.5, label=label, snap=False, **({"color": colour} if colour else {}))
+                        # colour None: the cycle's first ("C0") for every figure, not the panel's next colour
+                        added += ax.plot(t, y, lw=1.5, label=label, snap=False, color=colour or "C0")
                         ys.append(y)
                     y = np.concatenate(ys)
                     finite = np.logical_and.reduce([np.isfinite(v) for v in ys])
@@ -179,10 +234,7 @@ class _Panels:
                 added.append(ax.add_collection(lines, autolim=False))
             if title:
                 added.append(self.figure.suptitle(title))
-            # 1300 x 900 pixels (one limb); zlib level 1: a figure of both limbs 0.30 s instead of 0.35 s
-            # at level 3 (and 0.46 s at zlib's default 6), 2 % larger than at level 3
-            self.figure.savefig(path, dpi=100, format="png", pil_kwargs={"compress_level": 1})
-            self._place_xlabels()
+            self._render(path, whole)
         finally:
             for artist in added:
                 artist.remove()
@@ -205,7 +257,7 @@ def _panels(rows, size, titled: bool) -> _Panels:
 
 def plot_panels(path, time, rows, curves, title: str, size) -> Path:
     """A PNG at ``path`` (a file name, or a binary file object) of panels of ``rows`` (joints, or
-    "pelvis") x (FE, AA, IER): one line per curve ``(label, colour or None for matplotlib's first,
+    "pelvis") x (FE, AA, IER): one line per curve ``(label, colour or None for matplotlib's first "C0",
     {"hip_FE": [F] deg, ...})``, grey bands where a curve is NaN; see :func:`plot_angles`. The
     panels of a layout are built once per process and drawn again for every figure of that layout
     (one figure at a time)."""
