@@ -112,6 +112,8 @@ def test_joint_kinematics_equals_a_cardan_decomposition_on_the_same_axes(poses):
             disp = disp - disp.mean(axis=0)
         assert np.abs(disp).max() > 1.0  # the random motions did displace the joint (mm)
         np.testing.assert_allclose(kin.displacements[j.name], disp, atol=1e-9, err_msg=j.name)
+        # the axes it carries (rows e1, e2, e3) are the natural coordinates' own
+        np.testing.assert_allclose(kin.axes[j.name], np.stack(_reference_axes(model, j, q), -2), atol=1e-12)
 
 
 def test_joint_axes_traces_and_rejects_a_wrong_shape(poses):

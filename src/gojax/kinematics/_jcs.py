@@ -72,6 +72,8 @@ class JointKinematics:
         foot_progression: side -> ``[F]`` degrees (toe-in +).
         progression: ``[3, 3]`` the progression frame (columns: walking direction, up, right, in
             laboratory coordinates), or None where it could not be found.
+        axes: joint name -> ``[F, 3, 3]`` the joint coordinate system's axes, rows ``e1, e2, e3``
+            (unit vectors, laboratory coordinates) of :func:`joint_axes`.
     """
 
     angles: dict
@@ -79,6 +81,7 @@ class JointKinematics:
     pelvis: dict = field(default_factory=dict)
     foot_progression: dict = field(default_factory=dict)
     progression: np.ndarray | None = None
+    axes: dict = field(default_factory=dict)
 
     def table(self, joints=None):
         """Columns ``{"hip_FE": [F], ...}`` of angles and displacements, as numpy, for ``joints``
@@ -108,13 +111,39 @@ class JointKinematics:
 def joint_matrix(q_proximal: Float[Array, "*b 12"], q_distal: Float[Array, "*b 12"], distal_kind: str = "uv"):
     """Rotation ``[..., 3, 3]`` and translation ``[..., 3]`` (metres) of ``T_p^-1 T_d``,
     plus the distal frame's rotation expressed in the proximal frame."""
-    xp = namespace(q_proximal, q_distal)
-    Rp, op = frames.segment_frame(q_proximal, "wu")
-    Rd, od = frames.segment_frame(q_distal, distal_kind)
+    return _relative(frames.segment_frame(q_proximal, "wu"), frames.segment_frame(q_distal, distal_kind))
+
+
+def _relative(proximal, distal):
+    """``(R, d)`` of ``T_p^-1 T_d`` from the frames ``(R, origin)`` of :func:`segment_frame`."""
+    (Rp, op), (Rd, od) = proximal, distal
+    xp = namespace(Rp, Rd)
     RpT = xp.swapaxes(Rp, -1, -2)
-    R = RpT @ Rd
-    d = xp.einsum("...ij,...j->...i", RpT, od - op)
-    return R, d
+    return RpT @ Rd, xp.einsum("...ij,...j->...i", RpT, od - op)
+
+
+class _Frames:
+    """The frames ``(R [..., 3, 3], origin [..., 3])`` of :func:`segment_frame` of every segment of
+    ``q [..., S, 12]``, one call per kind of frame for all segments at once, each kind computed
+    when first asked for: what the joints of a model need, without a call per joint and side
+    (on the host, each call costs far more than its arithmetic)."""
+
+    def __init__(self, model: Model, q):
+        self.model, self.q, self._kinds = model, q, {}
+
+    def __call__(self, segment: int, kind: str):
+        if kind not in self._kinds:
+            self._kinds[kind] = frames.segment_frame(self.q, kind)
+        R, o = self._kinds[kind]
+        return R[..., segment, :, :], o[..., segment, :]
+
+    def proximal(self, j):
+        """The frame of the joint ``j``'s proximal segment (Bwu)."""
+        return self(j.proximal, "wu")
+
+    def distal(self, j):
+        """The frame of the joint ``j``'s distal segment (Buv; Buw for the foot)."""
+        return self(j.distal, _distal_kind(self.model, j))
 
 
 def _zxy(R):
@@ -190,14 +219,17 @@ def joint_axes(
             f"q has shape {tuple(q.shape)}; expected [..., {model.n_segments}, 12] (the natural "
             "coordinates of each of the model's segments)"
         )
-    Rp, _ = frames.segment_frame(q[..., j.proximal, :], "wu")
-    Rd, _ = frames.segment_frame(q[..., j.distal, :], _distal_kind(model, j))
-    return _axes(Rp, Rd, j.role == "ankle")
+    return _joint_axes(j, _Frames(model, q))
 
 
-def _joint(q, proximal: int, distal: int, is_ankle: bool, kind: str):
-    xp = namespace(q)
-    R, d = joint_matrix(q[..., proximal, :], q[..., distal, :], kind)
+def _joint_axes(j, frames_of: _Frames):
+    return _axes(frames_of.proximal(j)[0], frames_of.distal(j)[0], j.role == "ankle")
+
+
+def _joint(frames_of: _Frames, j):
+    is_ankle = j.role == "ankle"
+    R, d = _relative(frames_of.proximal(j), frames_of.distal(j))
+    xp = namespace(R)
     # the axes of joint_axes, in the proximal frame (where that frame's rotation is the identity)
     e1, e2, e3 = _axes(xp.broadcast_to(xp.eye(3), R.shape), R, is_ankle)
     if is_ankle:
@@ -218,7 +250,11 @@ def joint_angles_displacements(model: Model, joint, q: Float[Array, "*batch S 12
     :class:`~gojax.Joint` or its name) at ``q``, with the clinical signs of the
     module docstring; hip displacements are *not* made relative to their mean here."""
     j = model.joint(joint) if isinstance(joint, str) else joint
-    a, d = _joint(q, j.proximal, j.distal, j.role == "ankle", _distal_kind(model, j))
+    return _signed(model, j, *_joint(_Frames(model, q), j))
+
+
+def _signed(model: Model, j, a, d):
+    """The clinical signs of the module docstring on a joint's raw angles and displacements."""
     sign_a = np.array([-1.0 if j.role == "knee" else 1.0, 1.0, 1.0])
     sign_d = np.array([1.0, 1.0, 1.0])
     if model.side_of(j.distal) == "left":
@@ -241,9 +277,11 @@ def joint_kinematics(model: Model, q: Float[Array, "*batch S 12"]) -> JointKinem
     """
     q = q if isinstance(q, jax.core.Tracer) else np.asarray(q, dtype=float)
     xp = namespace(q)
-    angles, disps = {}, {}
+    angles, disps, axes = {}, {}, {}
+    frames_of = _Frames(model, q)  # every segment's frames, once
     for j in model.joints:
-        a, d = joint_angles_displacements(model, j, q)
+        a, d = _signed(model, j, *_joint(frames_of, j))
+        axes[j.name] = xp.stack(_joint_axes(j, frames_of), axis=-2)
         if j.role == "hip":
             with warnings.catch_warnings():  # numpy warns of a trial with no solved frame: NaN, as JAX gives
                 warnings.simplefilter("ignore", RuntimeWarning)
@@ -251,10 +289,10 @@ def joint_kinematics(model: Model, q: Float[Array, "*batch S 12"]) -> JointKinem
         angles[j.name] = a
         disps[j.name] = d
     if isinstance(q, jax.core.Tracer):
-        return JointKinematics(angles=angles, displacements=disps)
+        return JointKinematics(angles=angles, displacements=disps, axes=axes)
     kinds = [model.kind_of(s) for s in range(model.n_segments)]
     if "pelvis" not in kinds or q.ndim != 3:
-        return JointKinematics(angles=angles, displacements=disps)
+        return JointKinematics(angles=angles, displacements=disps, axes=axes)
     q_pelvis = q[:, kinds.index("pelvis")]
     P, why = progression_frame(q_pelvis)
     if P is None and why != "no solved frame":
@@ -268,4 +306,6 @@ def joint_kinematics(model: Model, q: Float[Array, "*batch S 12"]) -> JointKinem
         foot = [s for s in range(model.n_segments) if kinds[s] == "foot" and model.side_of(s) == side]
         if foot:
             feet[side] = foot_progression(q[:, foot[0]], side, P)
-    return JointKinematics(angles=angles, displacements=disps, pelvis=pelvis, foot_progression=feet, progression=P)
+    return JointKinematics(
+        angles=angles, displacements=disps, pelvis=pelvis, foot_progression=feet, progression=P, axes=axes
+    )

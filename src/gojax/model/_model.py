@@ -9,6 +9,7 @@ indices and names are static.
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import equinox as eqx
@@ -42,6 +43,22 @@ __all__ = [
 
 SEGMENTS = ("foot", "shank", "thigh", "pelvis")
 FOOT, SHANK, THIGH, PELVIS = range(4)
+
+
+class _lookup:
+    """A method of a module reached as a plain bound function (``functools.partial``), for the
+    static lookups that the host makes thousands of times per trial (a segment's kind or side, a
+    joint by name). Equinox makes every method reached on a module an ``eqx.Module`` of its own
+    (a pytree for JAX transformations), and building it flattens the model: 0.1 ms per lookup
+    for a model of both limbs, 0.6 ms for :attr:`Model.joint_model`. These lookups return
+    names, never arrays, so nothing needs them as pytrees."""
+
+    def __init__(self, method):
+        self._method = method
+        functools.update_wrapper(self, method)
+
+    def __get__(self, obj, cls=None):
+        return self._method if obj is None else functools.partial(self._method, obj)
 
 
 class Model(eqx.Module):
@@ -109,10 +126,12 @@ class Model(eqx.Module):
             marker_coords=jnp.asarray(marker_coords, dtype=float), marker_weights=w, joints=tuple(joints), side=side,
         )  # fmt: skip
 
+    @_lookup
     def kind_of(self, segment: int) -> str:
         """The anatomical kind of a segment (its name where ``segment_kinds`` is empty)."""
         return self.segment_kinds[segment] if self.segment_kinds else self.segment_names[segment]
 
+    @_lookup
     def side_of(self, segment: int) -> str:
         """The side of a segment: "right", "left" or "" (midline)."""
         return self.segment_sides[segment] if self.segment_sides else self.side
@@ -133,6 +152,7 @@ class Model(eqx.Module):
     def joint_names(self) -> tuple[str, ...]:
         return tuple(j.name for j in self.joints)
 
+    @_lookup
     def joint(self, name: str) -> Joint:
         for j in self.joints:
             if j.name == name:

@@ -45,7 +45,7 @@ import numpy as np
 from .._errors import InputError
 from ..geometry import _frames as frames
 from ..geometry import _natural as natural
-from ..kinematics import joint_axes, joint_kinematics
+from ..kinematics import joint_kinematics
 from ..model import Ligament, SphereOnPlane, SphereOnSphere
 from ..solver import RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution
 
@@ -161,15 +161,23 @@ def _stack(xs, F, tail):
     return np.stack(xs, axis=1) if xs else np.zeros((F, 0) + tail)
 
 
-def _joint_axes(model, q):
+def _joint_axes(model, q, kin):
     """Joint centres ``[F, J, 3]`` (the distal segments' origins rP) and JCS axes ``[F, J, 3, 3]``
-    (rows e1, e2, e3) of :func:`gojax.kinematics.joint_axes`."""
-    centres, axes = [], []
-    for j in model.joints:
-        centres.append(natural.split(q[:, j.distal])[1])
-        axes.append(np.stack(joint_axes(model, j, q), axis=-2))
+    (rows e1, e2, e3) of :func:`gojax.kinematics.joint_axes`, from the kinematics ``kin``."""
     F = q.shape[0]
-    return _stack(centres, F, (3,)), _stack(axes, F, (3, 3))
+    centres = [natural.split(q[:, j.distal])[1] for j in model.joints]
+    return _stack(centres, F, (3,)), _stack([np.asarray(kin.axes[j.name]) for j in model.joints], F, (3, 3))
+
+
+def _segment_frames(model, q):
+    """Every segment's frame: origins ``[F, S, 3]`` and axes ``[F, S, 3, 3]`` (rows X, Y, Z) of
+    its Buv frame (Buw for a foot), both with origin rP; one call of :func:`segment_frame` per
+    kind for all segments."""
+    R, origin = frames.segment_frame(q, "uv")
+    feet = [s for s in range(model.n_segments) if model.kind_of(s) == "foot"]
+    if feet:
+        R[:, feet] = frames.segment_frame(q[:, feet], "uw")[0]
+    return origin, np.swapaxes(R, -1, -2)
 
 
 def _directions(kin) -> dict:
@@ -224,17 +232,13 @@ def build_scene(
     unmatched, roles = _marker_check(model, trial, calibration, summary)
     extra = trial.select([lab for lab, _ in unmatched]) if unmatched else np.zeros((F, 0, 3))
     u, rP, rD, w = natural.split(q)
-    origins, axes = [], []
-    for s in range(model.n_segments):
-        R, o = frames.segment_frame(q[:, s], "uw" if model.kind_of(s) == "foot" else "uv")
-        origins.append(o)
-        axes.append(np.swapaxes(R, -1, -2))  # rows: the frame's X, Y, Z axes
-    centres, jcs = _joint_axes(model, q)
+    origins, axes = _segment_frames(model, q)
     lig, sph, pla = _mechanisms(model, q)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         kin = joint_kinematics(model, q) if kinematics is None else kinematics
         centre = np.nanmean(measured, axis=1)
+    centres, jcs = _joint_axes(model, q, kin)
     good = np.all(np.isfinite(centre), -1)
     if good.any():  # frames with no marker at all: the camera holds the nearest frame's centre
         idx = np.flatnonzero(good)
@@ -253,8 +257,8 @@ def build_scene(
         "rD": rD,
         "u": u,
         "w": w,
-        "frame_origin": _stack(origins, F, (3,)),
-        "frame_axes": _stack(axes, F, (3, 3)),
+        "frame_origin": origins,
+        "frame_axes": axes,
         "joint_centre": centres,
         "jcs_axes": jcs,
         "ligament_origin": _stack(lig["origin"], F, (3,)),
