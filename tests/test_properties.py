@@ -246,3 +246,31 @@ def test_frames_and_joint_angles_compile_without_lapack():
     hlo = jax.jit(lambda q: gj.joint_kinematics(model, q).angles).lower(q).as_text()
     calls = [line for line in hlo.splitlines() if "custom_call" in line]
     assert not calls, calls[:3]
+
+
+# --------------------------------------------------------------------------- result files
+
+
+@PROPERTY
+@given(
+    st.lists(
+        st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=3, max_size=3),
+        min_size=1,
+        max_size=8,
+    ),
+    st.sampled_from([(",", ""), ("\t", "NaN")]),
+)
+def test_result_tables_are_written_as_one_format_per_value_writes_them(rows, style):
+    """The rows of angles.csv and kinematics.mot, formatted a whole row at a time, are the text of
+    one ``format`` per value (NaN and infinities as the file's empty cell or ``NaN``)."""
+    import math
+
+    from gojax.data._outputs import _rows
+
+    separator, missing = style
+    digits = [6, 3, 8]
+    want = [
+        separator.join(format(x, f".{d}f") if math.isfinite(x) else missing for x, d in zip(row, digits))
+        for row in rows
+    ]
+    assert list(_rows(np.array(rows, float), digits, separator, missing)) == want

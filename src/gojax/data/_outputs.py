@@ -150,6 +150,19 @@ def _fmt(x: float, digits: int = 6) -> str:
     return "" if not math.isfinite(x) else f"{x:.{digits}f}"
 
 
+def _rows(data, digits, separator: str, missing: str):
+    """The lines of the table ``data [F, C]``, column ``c`` with ``digits[c]`` decimals and
+    ``missing`` for a value that is not finite. A row of finite values is formatted by one
+    ``%`` of the whole row (Python floats: a third of the time of one format per value, itself
+    three times as fast as numpy's); the text is the same."""
+    row_format = separator.join(f"%.{d}f" for d in digits)
+    for row, finite in zip(data.tolist(), np.isfinite(data).all(1).tolist()):
+        if finite:
+            yield row_format % tuple(row)
+        else:
+            yield separator.join(f"%.{d}f" % x if math.isfinite(x) else missing for x, d in zip(row, digits))
+
+
 def write_csv(path, time, columns: dict, digits: int = 6) -> Path:
     """A CSV file: ``time`` then ``columns`` (name -> ``[F]``); NaN becomes an empty cell."""
     path = Path(path)
@@ -157,8 +170,8 @@ def write_csv(path, time, columns: dict, digits: int = 6) -> Path:
     data = np.column_stack([np.asarray(time, float)] + [np.asarray(columns[n], float) for n in names])
     with path.open("w", encoding="utf-8", newline="") as f:
         f.write(",".join(["time"] + names) + "\n")
-        for row in data.tolist():  # Python floats: formatted three times as fast as numpy's
-            f.write(",".join([_fmt(row[0], 6)] + [_fmt(x, digits) for x in row[1:]]) + "\n")  # time to the µs
+        for line in _rows(data, [6] + [digits] * len(names), ",", ""):  # time to the µs
+            f.write(line + "\n")
     return path
 
 
@@ -176,8 +189,7 @@ def write_mot(path, time, columns: dict, name: str = "gojax", in_degrees: bool =
         "endheader",
         "\t".join(["time"] + names),
     ]
-    for row in data.tolist():
-        lines.append("\t".join("NaN" if not math.isfinite(x) else format(x, ".8f") for x in row))
+    lines += _rows(data, [8] * data.shape[1], "\t", "NaN")
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
