@@ -10,6 +10,8 @@ import json
 import ezc3d
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import gojax as gj
 from conftest import shared_data
@@ -284,3 +286,28 @@ def test_cli_swapped_left_and_right_knee_markers_are_flagged_c3d(tmp_path, capsy
     s0 = json.loads((tmp_path / "out0" / "summary.json").read_text())
     assert s0["implausible_frames"] == 0 and "implausible" not in text0
     assert rc0 in (EXIT_OK, EXIT_PARTIAL)  # IST has a frame or two with a gap: 3 says so, not the fit
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.lists(st.one_of(st.floats(0.0, 1e3), st.just(float("nan"))), min_size=1, max_size=4).map(tuple),
+        min_size=1,
+        max_size=60,
+    ).filter(lambda rows: len({len(r) for r in rows}) == 1)
+)
+def test_the_robust_centre_and_spread_are_numpys_median_and_percentiles(rows):
+    """The fit check's centre and spread of each marker's residuals, from one sort of every
+    column, are numpy's median, MAD and 5-95 % percentiles of the column's finite values, to the bit."""
+    from gojax.subject._plausibility import _MAD_TO_SD, _robust_columns
+
+    x = np.array(rows, float)
+    med, spread = _robust_columns(x)
+    for k in range(x.shape[1]):
+        v = x[:, k][np.isfinite(x[:, k])]
+        if not v.size:
+            assert np.isnan(med[k]) and np.isnan(spread[k])
+            continue
+        m = np.median(v)
+        lo, hi = np.percentile(v, [5.0, 95.0])
+        assert med[k] == m and spread[k] == max(_MAD_TO_SD * np.median(np.abs(v - m)), (hi - lo) / 3.29)

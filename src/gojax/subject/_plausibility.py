@@ -222,13 +222,49 @@ def _robust(x):
     normal data): walking's artefacts are not normal (the toes flex in push-off only), and a
     phase of the gait cycle that reaches further than the bulk widens the spread, while a
     damage in fewer than 5 % of the frames does not."""
-    x = np.asarray(x, float)
-    x = x[np.isfinite(x)]
-    if not x.size:
-        return np.nan, np.nan
-    med = float(np.median(x))
-    lo, hi = np.percentile(x, [5.0, 95.0])
-    return med, float(max(_MAD_TO_SD * np.median(np.abs(x - med)), (hi - lo) / 3.29))
+    med, spread = _robust_columns(np.asarray(x, float)[:, None])
+    return float(med[0]), float(spread[0])
+
+
+def _robust_columns(x):
+    """:func:`_robust` of each column of ``x [F, k]``: ``(median [k], spread [k])``, from one sort
+    of the columns, with numpy's ``median`` and (linear) ``percentile`` arithmetic, so that the
+    figures are those of the two functions on each column's finite values, to the bit
+    (``tests/test_trust_fit.py``); a column's 3 calls of those functions cost more than the
+    sort of every column (Python overhead)."""
+    xs = np.sort(np.where(np.isfinite(x), x, np.nan), axis=0)  # NaN last
+    n = np.isfinite(xs).sum(0)
+    med = _sorted_median(xs, n)
+    lo, hi = (_sorted_percentile(xs, n, p) for p in (5.0, 95.0))
+    mad = _sorted_median(np.sort(np.abs(xs - med), axis=0), n)
+    spread = np.maximum(_MAD_TO_SD * mad, (hi - lo) / 3.29)
+    none = n == 0
+    return np.where(none, np.nan, med), np.where(none, np.nan, spread)
+
+
+def _at(xs, index):
+    """``xs[index[k], k]`` for each column ``k`` (indices clipped into the array)."""
+    return np.take_along_axis(xs, np.clip(index, 0, xs.shape[0] - 1)[None], axis=0)[0]
+
+
+def _sorted_median(xs, n):
+    """numpy's median of the first ``n[k]`` values of each sorted column: the middle value, or
+    the mean of the middle two."""
+    a, b = _at(xs, (n - 1) // 2), _at(xs, n // 2)
+    return np.where(n % 2 == 1, a, (a + b) / 2.0)
+
+
+def _sorted_percentile(xs, n, p: float):
+    """numpy's linear ``percentile(p)`` of the first ``n[k]`` values of each sorted column."""
+    virtual = (n - 1) * (p / 100.0)
+    below = np.floor(virtual)
+    last = virtual >= n - 1
+    i = np.where(last, n - 1, below).astype(int)
+    j = np.where(last, n - 1, below + 1).astype(int)
+    a, b = _at(xs, i), _at(xs, j)
+    t = virtual - below
+    diff = b - a
+    return np.where(t >= 0.5, b - diff * (1 - t), a + diff * t)  # numpy's _lerp
 
 
 def _frames_text(frames) -> str:
@@ -285,9 +321,11 @@ def check_limb(calibration, trial, solution, side: str | None = None) -> FitChec
         idx = np.flatnonzero((seg_of == s) & measured)
         trial_markers, frame_markers, frame_hits = [], [], np.zeros(F, bool)
         worst = (0.0, 0.0)
-        for k in idx:
-            x = np.where(ok, e_mm[:, k], np.nan)
-            med, sd = _robust(x)
+        column = np.where(ok[:, None], e_mm[:, idx], np.nan)
+        centres, spreads = _robust_columns(column)
+        for i, k in enumerate(idx):
+            x = column[:, i]
+            med, sd = float(centres[i]), float(spreads[i])
             if not np.isfinite(med):
                 continue
             noise = float(np.sqrt(spread[labels[k]] ** 2 + sd**2 + FLOOR_MM**2))
