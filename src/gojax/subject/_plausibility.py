@@ -186,28 +186,31 @@ class FitCheck:
 
 
 def _kabsch(P, X, vis):
-    """Rigid fit of the pattern ``P [k, 3]`` to frames ``X [F, k, 3]`` over the visible markers
-    ``vis [F, k]``: per-marker residual ``[F, k]`` (same units), NaN where fewer than 3 are
-    visible, and the motion ``R, cp, cx`` (``X ~ R (P - cp) + cx``)."""
+    """Rigid fit of the pattern ``P [..., k, 3]`` to frames ``X [..., F, k, 3]`` over the visible
+    markers ``vis [..., F, k]`` (leading axes: several segments, fitted at once): per-marker
+    residual ``[..., F, k]`` (same units), NaN where fewer than 3 are visible, and the motion
+    ``R, cp, cx`` (``X ~ R (P - cp) + cx``). A marker never visible takes no part in the fit:
+    a segment's pattern padded with such markers has the fit of its own."""
+    P = P[..., None, :, :]  # one pattern for every frame
     w = vis.astype(float)
-    n = w.sum(1)
+    n = w.sum(-1)
     Xz = np.where(vis[..., None], X, 0.0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        cx = Xz.sum(1) / n[:, None]
-        cp = (w[..., None] * P[None]).sum(1) / n[:, None]
-    A = w[..., None] * (P[None] - cp[:, None])  # [F, k, 3]
-    B = np.where(vis[..., None], X - cx[:, None], 0.0)
-    H = np.einsum("fki,fkj->fij", A, B)
+        cx = Xz.sum(-2) / n[..., None]
+        cp = (w[..., None] * P).sum(-2) / n[..., None]
+    A = w[..., None] * (P - cp[..., None, :])  # [..., F, k, 3]
+    B = np.where(vis[..., None], X - cx[..., None, :], 0.0)
+    H = np.einsum("...ki,...kj->...ij", A, B)
     H = np.where(np.isfinite(H), H, 0.0)
     U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(np.einsum("fij,fjk->fik", U, Vt)))
+    d = np.sign(np.linalg.det(np.einsum("...ij,...jk->...ik", U, Vt)))
     D = np.zeros_like(H)
-    D[:, 0, 0] = D[:, 1, 1] = 1.0
-    D[:, 2, 2] = np.where(d == 0, 1.0, d)
-    R = np.einsum("fji,fjk,fkl->fil", Vt, D, np.swapaxes(U, 1, 2))  # X ~ R (P - cp) + cx
-    fit = np.einsum("fij,fkj->fki", R, P[None] - cp[:, None]) + cx[:, None]
+    D[..., 0, 0] = D[..., 1, 1] = 1.0
+    D[..., 2, 2] = np.where(d == 0, 1.0, d)
+    R = np.einsum("...ji,...jk,...kl->...il", Vt, D, np.swapaxes(U, -1, -2))  # X ~ R (P - cp) + cx
+    fit = np.einsum("...ij,...kj->...ki", R, P - cp[..., None, :]) + cx[..., None, :]
     e = np.linalg.norm(fit - X, axis=-1)
-    e[~vis | (n < 3)[:, None]] = np.nan
+    e[~vis | (n < 3)[..., None]] = np.nan
     return e, R, cp, cx
 
 
@@ -303,14 +306,22 @@ def check_limb(calibration, trial, solution, side: str | None = None) -> FitChec
 
     e_mm = np.full((F, len(labels)), np.nan)
     fits, unchecked = {}, []  # segment -> its motion (R, cp, cx) and the frames it has (>= 3 markers)
-    for s in range(len(SEGMENTS)):
-        idx = np.flatnonzero((seg_of == s) & measured)
-        if idx.size < 3:
-            unchecked.append(seg(s))
-            continue
-        e, R, cp, cx = _kabsch(pattern[idx], X[:, idx], vis[:, idx])
-        e_mm[:, idx] = 1e3 * e
-        fits[s] = (R, cp, cx, np.isfinite(e).any(1))
+    fitted = {s: np.flatnonzero((seg_of == s) & measured) for s in range(len(SEGMENTS))}
+    unchecked = [seg(s) for s, idx in fitted.items() if idx.size < 3]
+    fitted = {s: idx for s, idx in fitted.items() if idx.size >= 3}
+    if fitted:  # every segment in one fit, its markers padded with invisible ones to the most
+        k = max(idx.size for idx in fitted.values())
+        P, Xs, V = (
+            np.zeros((len(fitted), k, 3)),
+            np.full((len(fitted), F, k, 3), np.nan),
+            np.zeros((len(fitted), F, k), bool),
+        )
+        for i, idx in enumerate(fitted.values()):
+            P[i, : idx.size], Xs[i, :, : idx.size], V[i, :, : idx.size] = pattern[idx], X[:, idx], vis[:, idx]
+        e, R, cp, cx = _kabsch(P, Xs, V)
+        for i, (s, idx) in enumerate(fitted.items()):
+            e_mm[:, idx] = 1e3 * e[i, :, : idx.size]
+            fits[s] = (R[i], cp[i], cx[i], np.isfinite(e[i]).any(1))
 
     thresholds, reasons = {}, []
     flag = np.zeros(F, bool)
