@@ -224,3 +224,32 @@ def test_a_session_draws_its_figures_on_two_processes(tmp_path, monkeypatch):
     assert rc == 0 and len(added) == 1
     figures = sorted(p.relative_to(tmp_path / "out").as_posix() for p in (tmp_path / "out").rglob("angles.png"))
     assert figures == ["a/SSS/angles.png", "a/USS/angles.png", "b/SSS/angles.png", "b/USS/angles.png"], figures
+
+
+@pytest.mark.parametrize("side", [None, "right"])
+def test_the_command_prepares_the_panels_of_the_figures_it_draws(tmp_path, monkeypatch, side):
+    """The figure process builds and draws the panels of the figures to come before they come:
+    those of both limbs by default, of one with --side right (panels prepared for the other
+    layout cost a figure's time and the first figure waits for its own)."""
+    from conftest import shared_data
+    from gojax.cli._main import main
+
+    folder = shared_data("opensim_gait2354_subject01")
+    prepared, drawn = [], []
+    monkeypatch.setattr(
+        FigurePool,
+        "__init__",
+        lambda self, prepare=(), init=FigurePool.__init__: (prepared.extend(prepare), init(self, prepare))[1],
+    )
+    monkeypatch.setattr(
+        FigurePool, "render", lambda self, *job, render=FigurePool.render: (drawn.append(job[1]), render(self, *job))[1]
+    )
+    args = ["solve", str(folder / "subject01_static.trc"), str(folder / "subject01_walk1.trc"), "--model", "SSS"]
+    rc = main(args + ["--out", str(tmp_path), "--quiet"] + ([] if side is None else ["--side", side]))
+    assert rc == 0 and len(drawn) == 1
+    assert [rows for rows, _, _ in prepared] == drawn  # the layout prepared is the one drawn
+    assert len(drawn[0]) == (4 if side is None else 3)  # both limbs (with the pelvis) by default
+    pools = [FigurePool.for_side(s) for s in (None, "both", "left")]
+    layouts = [p._prepare for p in pools]
+    assert all(p.close() == {} for p in pools)
+    assert layouts[0] == layouts[1] != layouts[2]

@@ -105,7 +105,7 @@ class _Panels:
 
     def warm(self) -> None:
         """Draw the empty panels once (matplotlib's font and tick caches) and keep their fixed
-        part's pixels, before a first figure."""
+        part's pixels, before a first figure (which otherwise is drawn whole, and keeps them)."""
         if self._background is None:
             self.figure.canvas.draw()
             self._place_xlabels()
@@ -119,16 +119,12 @@ class _Panels:
         artist of one overlaps a fixed one (the titles sit above their panels, the tick
         labels beside and below), so the figure is the one drawn whole, pixel for pixel
         (``tests/test_figures.py``)."""
-        others = [a for ax in self.axes.flat for a in (ax.xaxis, ax.yaxis, *ax.spines.values())]
-        shown = [a.get_visible() for a in others]
-        for a in others:
-            a.set_visible(False)
-        try:
-            self.figure.canvas.draw()
-            self._background = self.figure.canvas.copy_from_bbox(self.figure.bbox)
-        finally:
-            for a, v in zip(others, shown):
-                a.set_visible(v)
+        canvas = self.figure.canvas
+        renderer = canvas.get_renderer()
+        renderer.clear()
+        for a in self._fixed:  # in the order of Figure.draw: the figure's background, then each panel's own
+            a.draw(renderer)
+        self._background = canvas.copy_from_bbox(self.figure.bbox)
         for a in self._fixed:
             a.set_visible(False)
 
@@ -175,8 +171,7 @@ class _Panels:
         from matplotlib import rcParams
         from matplotlib.collections import LineCollection, PolyCollection
 
-        if not whole:
-            self.warm()  # the background, from the empty panels
+        first = self._background is None  # no figure yet, nor warm(): drawn whole, then the background kept
         added = []
         t = np.asarray(time, float)
         try:
@@ -234,7 +229,9 @@ class _Panels:
                 added.append(ax.add_collection(lines, autolim=False))
             if title:
                 added.append(self.figure.suptitle(title))
-            self._render(path, whole)
+            self._render(path, whole or first)
+            if first:
+                self._keep_background()
         finally:
             for artist in added:
                 artist.remove()
@@ -401,6 +398,12 @@ class FigurePool:
         """One process for titled angles figures of both limbs (``bilateral``) or of one, their
         panels prepared (those of ``gojax solve``)."""
         return cls(prepare=[(*ANGLE_LAYOUTS[bool(bilateral)], True)])
+
+    @classmethod
+    def for_side(cls, side: str | None) -> FigurePool:
+        """:meth:`for_angles` for ``gojax solve --side side``: one limb's figures for "right" or
+        "left", both limbs' for "both" or None (the default)."""
+        return cls.for_angles(side in (None, "both"))
 
     @property
     def processes(self) -> int:

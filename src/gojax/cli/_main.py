@@ -176,7 +176,7 @@ def console_main() -> int:
         # matplotlib import and its panels overlap this one's JAX import): see gojax solve
         from .._drawing import FigurePool
 
-        args.figure_worker = FigurePool.for_angles(args.side == "both")
+        args.figure_worker = FigurePool.for_side(args.side)
     from .._config import configure
 
     cache = os.environ.get("GOJAX_CACHE_DIR", None) != ""

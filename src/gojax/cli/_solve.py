@@ -142,7 +142,7 @@ def _solve_batch(args) -> int:
     if figures is None and not args.no_plot:
         from .._drawing import FigurePool
 
-        figures = FigurePool.for_angles(getattr(args, "side", "both") == "both")
+        figures = FigurePool.for_side(getattr(args, "side", None))
     preload = _Preload(args)
     if figures is not None and len(args.trials) * max(1, len(preload.models)) >= MANY_FIGURES:
         figures.add_process()  # a session: its figures on a second process too
