@@ -253,3 +253,21 @@ def test_the_command_prepares_the_panels_of_the_figures_it_draws(tmp_path, monke
     layouts = [p._prepare for p in pools]
     assert all(p.close() == {} for p in pools)
     assert layouts[0] == layouts[1] != layouts[2]
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (7, 5), (1150, 1300)])
+def test_png_files_are_read_back_by_pillow_as_the_pixels_written(tmp_path, shape):
+    """The figures' own PNG writer (unfiltered rows, zlib level 1): Pillow checks every chunk's
+    CRC, reads the pixels written, bit for bit, and the resolution."""
+    from PIL import Image
+
+    from gojax._drawing import png_bytes
+
+    rgba = np.random.default_rng(shape[0]).integers(0, 256, size=(*shape, 4), dtype=np.uint8)
+    path = tmp_path / "image.png"
+    path.write_bytes(png_bytes(rgba, 100.0))
+    Image.open(path).verify()  # every chunk's CRC and the stream's end
+    with Image.open(path) as im:
+        assert im.mode == "RGBA" and im.size == (shape[1], shape[0])
+        assert np.array_equal(np.asarray(im), rgba)
+        assert np.allclose(im.info["dpi"], 100.0, atol=1e-3)

@@ -59,6 +59,38 @@ def _missing_spans(t, missing) -> list:
     return spans
 
 
+def png_bytes(rgba, dpi: float) -> bytes:
+    """A PNG file of the image ``rgba [H, W, 4]`` (uint8) at ``dpi``: every row unfiltered (PNG
+    filter type 0), deflated at zlib level 1. Written here, not by Pillow (matplotlib's writer),
+    because Pillow chooses a filter for every row by trying each one, two thirds of its 45 ms for
+    a figure of both limbs at zlib level 1; unfiltered, the figure (flat colours, antialiased
+    lines) deflates as small (320 against 315 kB) in 15 ms. The format: the PNG specification's
+    chunks IHDR, pHYs, tEXt (Software), IDAT, IEND, each with its CRC-32
+    (``tests/test_figures.py`` reads the file back with Pillow)."""
+    import struct
+    import zlib
+
+    rgba = np.ascontiguousarray(rgba, dtype=np.uint8)
+    h, w = rgba.shape[:2]
+    rows = np.zeros((h, 1 + 4 * w), np.uint8)  # each row: its filter type (0), then its pixels
+    rows[:, 1:] = rgba.reshape(h, 4 * w)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    per_metre = int(dpi / 0.0254 + 0.5)
+    return b"".join(
+        [
+            b"\x89PNG\r\n\x1a\n",
+            chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0)),  # 8-bit RGBA, not interlaced
+            chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),
+            chunk(b"tEXt", b"Software\x00gojax, drawn with matplotlib"),
+            chunk(b"IDAT", zlib.compress(rows.tobytes(), 1)),
+            chunk(b"IEND", b""),
+        ]
+    )
+
+
 #: The rows and the size (inches) of the angles figure of one limb (False) and of both limbs (True).
 ANGLE_LAYOUTS = {False: (("hip", "knee", "ankle"), (13, 9)), True: (("pelvis", "hip", "knee", "ankle"), (13, 11.5))}
 
@@ -132,7 +164,6 @@ class _Panels:
         """Write the figure as it stands into ``path`` (PNG): the kept background and every
         artist but the fixed ones drawn over it; ``whole``: every artist drawn on a blank
         canvas instead (the reference the other must equal)."""
-        from matplotlib.image import imsave
 
         canvas = self.figure.canvas
         if whole:
@@ -148,9 +179,11 @@ class _Panels:
             renderer = canvas.get_renderer()
             canvas.restore_region(self._background)
             self.figure.draw(renderer)
-        # zlib level 1: a figure of both limbs 0.30 s instead of 0.35 s at level 3 (and 0.46 s
-        # at zlib's default 6), 2 % larger than at level 3 (drawn whole)
-        imsave(path, canvas.buffer_rgba(), format="png", dpi=self.figure.dpi, pil_kwargs={"compress_level": 1})
+        png = png_bytes(np.asarray(canvas.buffer_rgba()), self.figure.dpi)
+        if isinstance(path, (str, os.PathLike)):
+            Path(path).write_bytes(png)
+        else:
+            path.write(png)
 
     def _place_xlabels(self) -> None:
         """Keep the time labels where matplotlib's first drawing placed them. It places every
