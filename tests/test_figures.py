@@ -43,6 +43,8 @@ def _variants():
     a2 = dict(a)
     a2["right_hip_FE"] = np.full(120, np.nan)  # a whole curve unsolved
     one = {k[len("right_") :]: v for k, v in b.items() if k.startswith("right_")}
+    solved = {k: np.nan_to_num(v) for k, v in a.items()}
+    solved2 = {k: np.nan_to_num(v) for k, v in _angles(120, seed=3)[1].items()}
     return [
         (t, angle_panels(a, True, "first: PPS", "gojax PPS")),
         (t2, angle_panels(b, True, "second: SSS", "gojax SSS")),
@@ -51,6 +53,12 @@ def _variants():
         (t, angle_panels(a, True, "first: PPS", "gojax PPS")),  # the first again, after the others
         (t2, angle_panels(one, False, "", "gojax")),
         (t2, angle_panels(one, False, "one limb", "gojax")),  # one limb again: its colour, not the next
+        # both limbs solved throughout, twice on the same time axis (the second over the time axis
+        # kept with the background), then a trial with a band on that time axis (drawn under it)
+        (t, angle_panels(solved, True, "solved: PPS", "gojax PPS")),
+        (t, angle_panels(solved2, True, "solved again: SSS", "gojax SSS")),
+        (t, angle_panels(a, True, "first: PPS", "gojax PPS")),
+        (t, angle_panels(solved2, True, "solved again: SSS", "gojax SSS")),
     ]
 
 

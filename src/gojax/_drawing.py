@@ -134,6 +134,7 @@ class _Panels:
         # backgrounds and their titles (a quarter of a figure's time); drawn once (_background)
         self._fixed = [fig.patch] + [a for ax in self.axes.flat for a in (ax.patch, ax.title)]
         self._background = None
+        self._time_background, self._timeline = None, None  # see draw()
 
     def warm(self) -> None:
         """Draw the empty panels once (matplotlib's font and tick caches) and keep their fixed
@@ -160,10 +161,24 @@ class _Panels:
         for a in self._fixed:
             a.set_visible(False)
 
-    def _render(self, path, whole: bool = False) -> None:
-        """Write the figure as it stands into ``path`` (PNG): the kept background and every
-        artist but the fixed ones drawn over it; ``whole``: every artist drawn on a blank
-        canvas instead (the reference the other must equal)."""
+    def _keep_time_background(self, artists, timeline) -> None:
+        """Keep the background with the time axis's ``artists`` drawn over it, for the next
+        figures whose time axis has the same limits and ticks (``timeline``). They are drawn
+        first in each panel in any case (the grid lines and the time axis, before the angle
+        axis and the curves), and the "not solved" bands, which come before them, are never
+        drawn over this background."""
+        canvas = self.figure.canvas
+        renderer = canvas.get_renderer()
+        canvas.restore_region(self._background)
+        for a in artists:
+            a.draw(renderer)
+        self._time_background = canvas.copy_from_bbox(self.figure.bbox)
+        self._timeline = timeline
+
+    def _render(self, path, whole: bool = False, background=None) -> None:
+        """Write the figure as it stands into ``path`` (PNG): the kept background (or
+        ``background``) and every artist but the fixed ones drawn over it; ``whole``: every
+        artist drawn on a blank canvas instead (the reference the other must equal)."""
 
         canvas = self.figure.canvas
         if whole:
@@ -177,7 +192,7 @@ class _Panels:
                     a.set_visible(self._background is None)
         else:
             renderer = canvas.get_renderer()
-            canvas.restore_region(self._background)
+            canvas.restore_region(self._background if background is None else background)
             self.figure.draw(renderer)
         png = png_bytes(np.asarray(canvas.buffer_rgba()), self.figure.dpi)
         if isinstance(path, (str, os.PathLike)):
@@ -249,6 +264,7 @@ class _Panels:
             bottom = self.axes[-1, 0]
             left, right = sorted(bottom.get_xlim())
             ticks = [x for x in bottom.xaxis.get_majorticklocs() if left <= x <= right]
+            grid = []
             for ax in self.axes[:-1].flat:
                 lines = LineCollection(
                     [[(x, 0.0), (x, 1.0)] for x in ticks],
@@ -259,13 +275,27 @@ class _Panels:
                     alpha=0.3,
                     zorder=1.5,
                 )
-                added.append(ax.add_collection(lines, autolim=False))
+                grid.append(ax.add_collection(lines, autolim=False))
+            added += grid
             if title:
                 added.append(self.figure.suptitle(title))
-            self._render(path, whole or first)
+            # the time axis (the bottom row's, with its grid lines, and the grid lines above) is
+            # the last figure's where its limits and ticks are (every model's figure of a trial):
+            # kept with the background, not drawn again, unless a band is drawn under it
+            time_axes = [ax.xaxis for ax in self.axes[-1]]
+            timeline = (tuple(bottom.get_xlim()), tuple(ticks))
+            banded = any(isinstance(a, PolyCollection) for a in added)
+            kept = not (whole or first or banded) and timeline == self._timeline
+            for a in (grid + time_axes) if kept else ():
+                a.set_visible(False)
+            self._render(path, whole or first, self._time_background if kept else None)
             if first:
                 self._keep_background()
+            if not (whole or banded or kept):
+                self._keep_time_background(grid + time_axes, timeline)
         finally:
+            for a in time_axes:
+                a.set_visible(True)
             for artist in added:
                 artist.remove()
             for ax in self.axes.flat:  # limits from the next curves again, as on new panels
