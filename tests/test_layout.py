@@ -15,6 +15,7 @@ LAYERS = [
     "_cache",
     "_config",
     "_drawing",
+    "_figure_processes",
     "geometry",
     "model",
     "solver",

@@ -299,7 +299,7 @@ def test_cli_swapped_left_and_right_knee_markers_are_flagged_c3d(tmp_path, capsy
 def test_the_robust_centre_and_spread_are_numpys_median_and_percentiles(rows):
     """The fit check's centre and spread of each marker's residuals, from one sort of every
     column, are numpy's median, MAD and 5-95 % percentiles of the column's finite values, to the bit."""
-    from gojax.subject._plausibility import _MAD_TO_SD, _robust_columns
+    from gojax.subject._pattern_fit import _MAD_TO_SD, _robust_columns
 
     x = np.array(rows, float)
     med, spread = _robust_columns(x)

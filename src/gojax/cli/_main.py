@@ -174,7 +174,7 @@ def console_main() -> int:
     if args.command == "solve" and not args.no_plot:
         # the process that draws the angles figures, started before JAX is imported (its own
         # matplotlib import and its panels overlap this one's JAX import): see gojax solve
-        from .._drawing import FigurePool
+        from .._figure_processes import FigurePool
 
         args.figure_worker = FigurePool.for_side(args.side)
     from .._config import configure

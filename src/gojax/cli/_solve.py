@@ -140,7 +140,7 @@ def _solve_batch(args) -> int:
     # panels built at once for the limbs asked for (both, unless a side is given).
     figures = getattr(args, "figure_worker", None)
     if figures is None and not args.no_plot:
-        from .._drawing import FigurePool
+        from .._figure_processes import FigurePool
 
         figures = FigurePool.for_side(getattr(args, "side", None))
     preload = _Preload(args)

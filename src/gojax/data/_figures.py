@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .._drawing import ANGLE_LAYOUTS, FigurePool, FigureWorker, plot_panels
+from .._drawing import ANGLE_LAYOUTS, plot_panels
+from .._figure_processes import FigurePool, FigureWorker
 from ..kinematics import PELVIS_ANGLE_NAMES
 
 __all__ = ["SIDE_COLOURS", "plot_angles", "plot_bilateral_angles", "angle_panels", "FigureWorker", "FigurePool"]
