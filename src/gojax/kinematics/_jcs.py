@@ -123,19 +123,23 @@ def _relative(proximal, distal):
 
 
 class _Frames:
-    """The frames ``(R [..., 3, 3], origin [..., 3])`` of :func:`segment_frame` of every segment of
-    ``q [..., S, 12]``, one call per kind of frame for all segments at once, each kind computed
-    when first asked for: what the joints of a model need, without a call per joint and side
-    (on the host, each call costs far more than its arithmetic)."""
+    """The frames ``(R [..., 3, 3], origin [..., 3])`` of :func:`segment_frame` of the segments of
+    ``q [..., S, 12]`` (``segments``: those alone; default: every one), one call per kind of frame
+    for all of them at once, each kind computed when first asked for: what the joints of a model
+    need, without a call per joint and side (on the host, each call costs far more than its
+    arithmetic; a program of one joint computes its two segments' frames only)."""
 
-    def __init__(self, model: Model, q):
-        self.model, self.q, self._kinds = model, q, {}
+    def __init__(self, model: Model, q, segments=None):
+        self.model, self._kinds = model, {}
+        self._row = None if segments is None else {s: k for k, s in enumerate(dict.fromkeys(segments))}
+        self.q = q if self._row is None else q[..., list(self._row), :]
 
     def __call__(self, segment: int, kind: str):
         if kind not in self._kinds:
             self._kinds[kind] = frames.segment_frame(self.q, kind)
         R, o = self._kinds[kind]
-        return R[..., segment, :, :], o[..., segment, :]
+        k = segment if self._row is None else self._row[segment]
+        return R[..., k, :, :], o[..., k, :]
 
     def proximal(self, j):
         """The frame of the joint ``j``'s proximal segment (Bwu)."""
@@ -219,7 +223,7 @@ def joint_axes(
             f"q has shape {tuple(q.shape)}; expected [..., {model.n_segments}, 12] (the natural "
             "coordinates of each of the model's segments)"
         )
-    return _joint_axes(j, _Frames(model, q))
+    return _joint_axes(j, _Frames(model, q, (j.proximal, j.distal)))
 
 
 def _joint_axes(j, frames_of: _Frames):
@@ -250,7 +254,7 @@ def joint_angles_displacements(model: Model, joint, q: Float[Array, "*batch S 12
     :class:`~gojax.Joint` or its name) at ``q``, with the clinical signs of the
     module docstring; hip displacements are *not* made relative to their mean here."""
     j = model.joint(joint) if isinstance(joint, str) else joint
-    return _signed(model, j, *_joint(_Frames(model, q), j))
+    return _signed(model, j, *_joint(_Frames(model, q, (j.proximal, j.distal)), j))
 
 
 def _signed(model: Model, j, a, d):
