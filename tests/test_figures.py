@@ -279,3 +279,20 @@ def test_png_files_are_read_back_by_pillow_as_the_pixels_written(tmp_path, shape
         assert im.mode == "RGBA" and im.size == (shape[1], shape[0])
         assert np.array_equal(np.asarray(im), rgba)
         assert np.allclose(im.info["dpi"], 100.0, atol=1e-3)
+
+
+def test_a_figure_that_cannot_be_drawn_says_why_and_leaves_the_panels_as_built(tmp_path):
+    """A curve without one of the panels' angles is refused by its own error (the missing angle's
+    name), not by the drawing's clean-up, and the panels draw the next figure as new ones do."""
+    pytest.importorskip("matplotlib")
+    from gojax import _drawing
+
+    t, angles = _angles()
+    rows, curves, title, size = angle_panels(angles, True, "trial: PPS", "gojax PPS")
+    _drawing._KEPT_PANELS.clear()
+    _drawing.plot_panels(tmp_path / "before.png", t, rows, curves, title, size)
+    broken = [(label, colour, {k: v for k, v in a.items() if k != "knee_AA"}) for label, colour, a in curves]
+    with pytest.raises(KeyError, match="knee_AA"):
+        _drawing.plot_panels(tmp_path / "broken.png", t, rows, broken, title, size)
+    after = _drawing.plot_panels(tmp_path / "after.png", t, rows, curves, title, size)
+    assert after.read_bytes() == (tmp_path / "before.png").read_bytes()

@@ -220,6 +220,7 @@ class _Panels:
         from matplotlib.collections import LineCollection, PolyCollection
 
         first = self._background is None  # no figure yet, nor warm(): drawn whole, then the background kept
+        time_axes = [ax.xaxis for ax in self.axes[-1]]  # hidden where the background holds them: shown again
         added = []
         t = np.asarray(time, float)
         try:
@@ -282,7 +283,6 @@ class _Panels:
             # the time axis (the bottom row's, with its grid lines, and the grid lines above) is
             # the last figure's where its limits and ticks are (every model's figure of a trial):
             # kept with the background, not drawn again, unless a band is drawn under it
-            time_axes = [ax.xaxis for ax in self.axes[-1]]
             timeline = (tuple(bottom.get_xlim()), tuple(ticks))
             banded = any(isinstance(a, PolyCollection) for a in added)
             kept = not (whole or first or banded) and timeline == self._timeline
