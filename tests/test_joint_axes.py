@@ -122,3 +122,19 @@ def test_joint_axes_traces_and_rejects_a_wrong_shape(poses):
     np.testing.assert_allclose(np.asarray(got), np.stack(joint_axes(model, "left_knee", q)), atol=1e-12)
     with pytest.raises(gj.InputError, match=r"expected \[\.\.\., 7, 12\]"):
         joint_axes(model, "left_knee", q[:, :4])
+
+
+def test_segment_frames_are_each_segments_own_frame(poses):
+    """Every segment's own frame in one call: Buw for a foot, Buv for the others, as
+    :func:`segment_frame` gives it segment by segment."""
+    from gojax.kinematics import segment_frames
+
+    model, q = poses
+    R, origin = segment_frames(model, q)
+    assert R.shape == (20, model.n_segments, 3, 3) and origin.shape == (20, model.n_segments, 3)
+    kinds = {model.kind_of(s) for s in range(model.n_segments)}
+    assert {"foot", "pelvis"} <= kinds
+    for s in range(model.n_segments):
+        want_R, want_o = segment_frame(q[:, s], "uw" if model.kind_of(s) == "foot" else "uv")
+        np.testing.assert_array_equal(R[:, s], want_R)
+        np.testing.assert_array_equal(origin[:, s], want_o)

@@ -9,6 +9,7 @@ from ._jcs import (
     joint_axes,
     joint_kinematics,
     joint_matrix,
+    segment_frames,
 )
 from ._passive import (
     PATH_CHUNK,
@@ -41,6 +42,7 @@ __all__ = [
     "joint_angles_displacements",
     "joint_matrix",
     "joint_axes",
+    "segment_frames",
     "ANGLE_NAMES",
     "DISPLACEMENT_NAMES",
     "MechanismPath",

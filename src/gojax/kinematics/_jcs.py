@@ -52,6 +52,7 @@ __all__ = [
     "joint_angles_displacements",
     "joint_matrix",
     "joint_axes",
+    "segment_frames",
     "ANGLE_NAMES",
     "DISPLACEMENT_NAMES",
 ]
@@ -187,8 +188,26 @@ def _axes(Rp, Rd, is_ankle: bool):
     return e1, _unit(natural.cross(e3, e1)), e3
 
 
+def _own_kind(model: Model, segment: int) -> str:
+    """A segment's own frame, the one it has as the distal segment of a joint: Buw for a foot, Buv
+    for the others."""
+    return "uw" if model.kind_of(segment) == "foot" else "uv"
+
+
 def _distal_kind(model: Model, j) -> str:
-    return "uw" if model.kind_of(j.distal) == "foot" else "uv"
+    return _own_kind(model, j.distal)
+
+
+@float64
+def segment_frames(model: Model, q: Float[Array, "*batch S 12"]):
+    """Every segment's own frame at ``q``: rotations ``[..., S, 3, 3]`` (columns X, Y, Z, in
+    laboratory coordinates) and origins ``[..., S, 3]`` (rP, metres) of its Buv frame, Buw for
+    a foot (the distal frames of the joint coordinate systems); one :func:`segment_frame` call
+    per kind of frame for all segments."""
+    frames_of = _Frames(model, q)
+    own = [frames_of(s, _own_kind(model, s)) for s in range(model.n_segments)]
+    xp = namespace(q)
+    return xp.stack([R for R, _ in own], axis=-3), xp.stack([o for _, o in own], axis=-2)
 
 
 @float64

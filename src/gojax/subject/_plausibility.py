@@ -219,10 +219,10 @@ def check_limb(calibration, trial, solution, side: str | None = None) -> FitChec
     measured = np.array([not lab.startswith(VIRTUAL_PREFIX) for lab in labels], bool)
 
     e_mm = np.full((F, len(labels)), np.nan)
-    fits, unchecked = {}, []  # segment -> its motion (R, cp, cx) and the frames it has (>= 3 markers)
-    fitted = {s: np.flatnonzero((seg_of == s) & measured) for s in range(len(SEGMENTS))}
-    unchecked = [seg(s) for s, idx in fitted.items() if idx.size < 3]
-    fitted = {s: idx for s, idx in fitted.items() if idx.size >= 3}
+    fits = {}  # segment -> its motion (R, cp, cx) and the frames it has (>= 3 markers)
+    markers_of = {s: np.flatnonzero((seg_of == s) & measured) for s in range(len(SEGMENTS))}  # measured ones
+    unchecked = [seg(s) for s, idx in markers_of.items() if idx.size < 3]
+    fitted = {s: idx for s, idx in markers_of.items() if idx.size >= 3}
     if fitted:  # every segment in one fit, its markers padded with invisible ones to the most
         k = max(idx.size for idx in fitted.values())
         P, Xs, V = (
@@ -243,7 +243,7 @@ def check_limb(calibration, trial, solution, side: str | None = None) -> FitChec
     # rigid patterns, per marker
     for s in range(len(SEGMENTS)):
         name = seg(s)
-        idx = np.flatnonzero((seg_of == s) & measured)
+        idx = markers_of[s]
         trial_markers, frame_markers, frame_hits = [], [], np.zeros(F, bool)
         worst = (0.0, 0.0)
         column = np.where(ok[:, None], e_mm[:, idx], np.nan)
@@ -307,7 +307,7 @@ def check_limb(calibration, trial, solution, side: str | None = None) -> FitChec
     }
     seg_noise = {}
     for s in range(len(SEGMENTS)):
-        sp = [spread[labels[k]] for k in np.flatnonzero((seg_of == s) & measured)]
+        sp = [spread[labels[k]] for k in markers_of[s]]
         seg_noise[s] = float(np.median(sp)) if sp else 0.0
     lengths = {}
     for length, (a, pa), (b, pb) in (("thigh", (PELVIS, hip), (SHANK, knee)), ("shank", (THIGH, knee), (FOOT, ankle))):

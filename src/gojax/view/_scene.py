@@ -43,9 +43,8 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import InputError
-from ..geometry import _frames as frames
 from ..geometry import _natural as natural
-from ..kinematics import joint_kinematics
+from ..kinematics import joint_kinematics, segment_frames
 from ..model import Ligament, SphereOnPlane, SphereOnSphere
 from ..solver import RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution
 
@@ -169,17 +168,6 @@ def _joint_axes(model, q, kin):
     return _stack(centres, F, (3,)), _stack([np.asarray(kin.axes[j.name]) for j in model.joints], F, (3, 3))
 
 
-def _segment_frames(model, q):
-    """Every segment's frame: origins ``[F, S, 3]`` and axes ``[F, S, 3, 3]`` (rows X, Y, Z) of
-    its Buv frame (Buw for a foot), both with origin rP; one call of :func:`segment_frame` per
-    kind for all segments."""
-    R, origin = frames.segment_frame(q, "uv")
-    feet = [s for s in range(model.n_segments) if model.kind_of(s) == "foot"]
-    if feet:
-        R[:, feet] = frames.segment_frame(q[:, feet], "uw")[0]
-    return origin, np.swapaxes(R, -1, -2)
-
-
 def _directions(kin) -> dict:
     """The lab's up, walking and right directions (unit, lab coordinates) for the camera presets:
     the trial's progression frame, or the standard frame's (X anterior, Y up, Z right)."""
@@ -232,7 +220,8 @@ def build_scene(
     unmatched, roles = _marker_check(model, trial, calibration, summary)
     extra = trial.select([lab for lab, _ in unmatched]) if unmatched else np.zeros((F, 0, 3))
     u, rP, rD, w = natural.split(q)
-    origins, axes = _segment_frames(model, q)
+    R, origins = segment_frames(model, q)
+    axes = np.swapaxes(R, -1, -2)  # rows: each frame's X, Y, Z axes
     lig, sph, pla = _mechanisms(model, q)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
