@@ -284,3 +284,61 @@ def test_gradient_through_the_fast_path_matches_finite_differences():
     # and the same gradient as implicit differentiation at the optimistix KKT solution
     g_kkt = jax.grad(lambda mk: jnp.sum(probe * gj.solve(model, mk, KKT).q))(markers)
     np.testing.assert_allclose(np.asarray(g), np.asarray(g_kkt), rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("joints", gj.JOINT_MODELS)
+def test_groups_that_differ_in_their_segments_share_one_pass_with_the_same_derivatives(joints, monkeypatch):
+    """The constant derivatives of the joint groups of both limbs, taken in one pass per family
+    of groups that differ only in their segments (the same joint of the right and left limb; a
+    contact whose sphere is on either segment), equal, bit for bit, those of each group by its
+    own autodiff pass. A primitive class that names no ``segment_fields`` takes its own pass,
+    with the same result."""
+    from gojax.solver import _joint_jacobians as jj
+
+    model = gj.synthetic.subject_model(joints, "both")
+    passes = []
+    taylor = jj._taylor
+    monkeypatch.setattr(jj, "_taylor", lambda *a: passes.append(a[1:]) or taylor(*a))
+    groups = jj.joint_groups(model)
+    families = {(type(g.primitives.static), g.primitives.degree) for g in groups}
+    assert len(passes) == len(families) < len(groups)  # one pass per class here, not per group
+    for g in groups:
+        x0, q0 = jnp.zeros(12 * len(g.segments)), jnp.zeros((g.n_segments, 12))
+        own = taylor(lambda x, g=g, q0=q0: g.residuals(x, q0), x0.size, g.primitives.degree)
+        assert set(own) == {k for k in ("phi0", "J0", "H0") if getattr(g, k) is not None}
+        for k, v in own.items():
+            assert np.array_equal(np.asarray(getattr(g, k)), np.asarray(v)), (g.segments, k)
+
+    from gojax.model import _primitives as prims
+
+    class LigamentUnnamed(prims.Ligament):
+        segment_fields = ()
+
+    swapped = eqx.tree_at(
+        lambda m: m.joints,
+        model,
+        tuple(
+            dataclasses.replace(
+                j,
+                constraints=tuple(
+                    LigamentUnnamed(**{f.name: getattr(c, f.name) for f in dataclasses.fields(c)})
+                    if type(c) is prims.Ligament
+                    else c
+                    for c in j.constraints
+                ),
+            )
+            for j in model.joints
+        ),
+    )
+    ligaments = [c for j in swapped.joints for c in j.constraints if isinstance(c, LigamentUnnamed)]
+    if not ligaments:
+        return
+    passes.clear()
+    alone = jj.joint_groups(swapped)
+    unnamed = [g for g in alone if type(g.primitives.static) is LigamentUnnamed]
+    assert len(passes) == len(families) - 1 + len(unnamed)
+    for a, b in zip(alone, groups):
+        for k in ("phi0", "J0", "H0"):
+            assert (getattr(a, k) is None) == (getattr(b, k) is None)
+            if getattr(a, k) is not None:
+                assert np.array_equal(np.asarray(getattr(a, k)), np.asarray(getattr(b, k)))

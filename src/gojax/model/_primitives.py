@@ -46,10 +46,18 @@ class JointConstraint(eqx.Module):
     from derivatives taken once by autodiff, instead of differentiating at every iterate.
     Left None (the default), a new primitive of any form is differentiated by reverse-mode
     autodiff at every step. ``tests/test_sqp.py`` checks the declared degrees.
+
+    ``segment_fields``: the names of the (static) fields that hold segment indices, in the
+    order of the segments' roles (e.g. ``("proximal", "distal")``). Where a subclass names
+    them, primitives of one class whose fields differ only in their segments (a joint of the
+    right limb and the same joint of the left) share one program for the constant
+    derivatives above (:func:`gojax.solver.joint_groups`); left empty, each set of segments
+    gets its own, with the same result.
     """
 
     n_equations: ClassVar[int]
     degree: ClassVar[int | None] = None
+    segment_fields: ClassVar[tuple[str, ...]] = ()
 
     def __call__(self, q: Float[Array, "S 12"]) -> Float[Array, " k"]:
         raise NotImplementedError
@@ -72,6 +80,7 @@ class Spherical(JointConstraint):
     distal_point: Float[Array, 3] = eqx.field(converter=_vec)
     n_equations: ClassVar[int] = 3
     degree: ClassVar[int | None] = 1
+    segment_fields: ClassVar[tuple[str, ...]] = ("proximal", "distal")
 
     def __call__(self, q):
         return natural.point(q[self.proximal], self.proximal_point) - natural.point(q[self.distal], self.distal_point)
@@ -97,6 +106,7 @@ class AxisAngle(JointConstraint):
     value: Float[Array, ""] = eqx.field(converter=_vec)
     n_equations: ClassVar[int] = 1
     degree: ClassVar[int | None] = 2
+    segment_fields: ClassVar[tuple[str, ...]] = ("segment_a", "segment_b")
 
     def __call__(self, q):
         a = natural.direction(q[self.segment_a], self.direction_a)
@@ -124,6 +134,7 @@ class SphereOnPlane(JointConstraint):
     radius: Float[Array, ""] = eqx.field(converter=_vec)
     n_equations: ClassVar[int] = 1
     degree: ClassVar[int | None] = 2
+    segment_fields: ClassVar[tuple[str, ...]] = ("sphere_segment", "plane_segment")
 
     def __call__(self, q):
         c = natural.point(q[self.sphere_segment], self.centre)
@@ -146,6 +157,7 @@ class Ligament(JointConstraint):
     length: Float[Array, ""] = eqx.field(converter=_vec)
     n_equations: ClassVar[int] = 1
     degree: ClassVar[int | None] = 2
+    segment_fields: ClassVar[tuple[str, ...]] = ("origin_segment", "insertion_segment")
 
     def __call__(self, q):
         p = natural.point(q[self.origin_segment], self.origin)
@@ -173,6 +185,7 @@ class SphereOnSphere(JointConstraint):
     internal: bool = eqx.field(static=True, default=False)
     n_equations: ClassVar[int] = 1
     degree: ClassVar[int | None] = 2
+    segment_fields: ClassVar[tuple[str, ...]] = ("segment_a", "segment_b")
 
     def __call__(self, q):
         ca = natural.point(q[self.segment_a], self.centre_a)

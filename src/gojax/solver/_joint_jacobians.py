@@ -56,14 +56,15 @@ class _JointGroup(eqx.Module):
         return self.primitives(qq)
 
 
-def _taylor(g: _JointGroup, degree: int) -> dict:
-    """``phi0``, ``J0`` and (degree 2) ``H0`` of a group at ``x = 0``, by forward-mode autodiff
-    in one nested pass (``jax.jacfwd`` of ``jax.jacfwd``, the lower derivatives carried as
-    auxiliary outputs): fewer than half the operations of ``jacrev`` plus ``hessian`` to compile."""
-    x0, q0 = jnp.zeros(12 * len(g.segments)), jnp.zeros((g.n_segments, 12))
+def _taylor(residuals, n: int, degree: int) -> dict:
+    """``phi0``, ``J0`` and (degree 2) ``H0`` of ``residuals`` (a function of ``x`` [n]) at
+    ``x = 0``, by forward-mode autodiff in one nested pass (``jax.jacfwd`` of ``jax.jacfwd``,
+    the lower derivatives carried as auxiliary outputs): fewer than half the operations of
+    ``jacrev`` plus ``hessian`` to compile."""
+    x0 = jnp.zeros(n)
 
     def value(x):
-        phi = g.residuals(x, q0)
+        phi = residuals(x)
         return phi, phi
 
     def first(x):
@@ -77,16 +78,96 @@ def _taylor(g: _JointGroup, degree: int) -> dict:
     return {"phi0": phi0, "J0": J0, "H0": H0}
 
 
+def _family(g: _JointGroup):
+    """The group's primitives with their segments numbered by role (in the order of the class's
+    ``segment_fields``, the first segment named 0, the next other one 1): ``(key, form,
+    roles)``, where groups of one key differ only in their segments, ``form`` is the
+    renumbered primitive's arrays' tree structure and static part, and ``roles`` the group's
+    segments in role order. None for a group of no constant derivatives, or whose class names
+    no ``segment_fields`` (or names fields that are not its segments)."""
+    prims = g.primitives
+    if prims.degree not in (1, 2):
+        return None
+    one = eqx.combine(jax.tree_util.tree_map(lambda a: a[0], prims.stacked), prims.static)
+    fields = type(one).segment_fields
+    if not fields:
+        return None
+    named = [int(getattr(one, f)) for f in fields]
+    roles = tuple(dict.fromkeys(named))
+    if sorted(roles) != list(g.segments):
+        return None
+    by_role = dataclasses.replace(one, **{f: roles.index(v) for f, v in zip(fields, named)})
+    arrays, static = eqx.partition(by_role, eqx.is_array)
+    key = (
+        type(one),
+        prims.degree,
+        jax.tree_util.tree_structure(arrays),
+        tuple((np.shape(x)[1:], str(x.dtype)) for x in jax.tree_util.tree_leaves(prims.stacked)),
+        jax.tree_util.tree_structure(static),
+        repr(jax.tree_util.tree_leaves(static)),
+    )
+    return key, (jax.tree_util.tree_structure(arrays), static), roles
+
+
+def _family_taylor(groups: list[_JointGroup], form, roles: list[tuple[int, ...]]) -> list[dict]:
+    """:func:`_taylor` of groups that differ only in their segments (:func:`_family`), in one
+    pass: their primitives' arrays stacked, each read with its segments numbered by role, then
+    the derivatives of each group taken apart and their columns put in the order of the group's
+    own (sorted) segments."""
+    t = len(roles[0])
+    treedef, static = form
+    leaves = [jax.tree_util.tree_leaves(g.primitives.stacked) for g in groups]
+    stacked = jax.tree_util.tree_unflatten(treedef, [jnp.concatenate(a) for a in zip(*leaves)])
+
+    def residuals(x):
+        local = x.reshape(t, 12)
+        return jax.vmap(lambda a: eqx.combine(a, static)(local))(stacked).reshape(-1)
+
+    together = _taylor(residuals, 12 * t, groups[0].primitives.degree)
+    out, start = [], 0
+    for g, r in zip(groups, roles):
+        rows = slice(start, start + len(g.rows))
+        start = rows.stop
+        cols = np.concatenate([12 * r.index(s) + np.arange(12) for s in g.segments])
+        part = {"phi0": together["phi0"][rows], "J0": together["J0"][rows][:, cols]}
+        if "H0" in together:
+            part["H0"] = together["H0"][rows][:, cols][:, :, cols]
+        out.append(part)
+    return out
+
+
 def joint_groups(model: Model, derivatives: bool = True) -> list[_JointGroup]:
     """The model's joint-constraint primitives in groups (:func:`gojax.model.primitive_groups`) and,
-    with ``derivatives``, the constant derivatives of the groups of degree 1 or 2."""
-    out = []
-    for prims in primitive_groups(model):
-        g = _JointGroup(prims, model.n_segments)
-        if derivatives and prims.degree in (1, 2):
-            g = dataclasses.replace(g, **_taylor(g, prims.degree))
-        out.append(g)
-    return out
+    with ``derivatives``, the constant derivatives of the groups of degree 1 or 2. Groups that
+    differ only in their segments (the same joint of both limbs, a contact whose sphere is on
+    the proximal or on the distal segment) take theirs from one pass (:func:`_family_taylor`),
+    bit for bit the same: one pass per primitive class instead of one per group for the
+    built-in models (a bilateral PPS model: 3 instead of 12), less to trace and to compile."""
+    groups = [_JointGroup(prims, model.n_segments) for prims in primitive_groups(model)]
+    if not derivatives:
+        return groups
+    families: dict = {}
+    for i, g in enumerate(groups):
+        family = _family(g)
+        if family is not None:
+            key, form, roles = family
+            families.setdefault(key, (form, []))[1].append((i, roles))
+        elif g.primitives.degree in (1, 2):
+            families[("alone", i)] = (None, [(i, None)])
+    for form, members in families.values():
+        if form is None:  # a primitive that names no segment fields: its own pass
+            ((i, _),) = members
+            g = groups[i]
+            t = len(g.segments)
+            q0 = jnp.zeros((g.n_segments, 12))
+            groups[i] = dataclasses.replace(
+                g, **_taylor(lambda x, g=g, q0=q0: g.residuals(x, q0), 12 * t, g.primitives.degree)
+            )
+            continue
+        parts = _family_taylor([groups[i] for i, _ in members], form, [r for _, r in members])
+        for (i, _), part in zip(members, parts):
+            groups[i] = dataclasses.replace(groups[i], **part)
+    return groups
 
 
 def joint_residuals(groups: list[_JointGroup], q: Float[Array, "F S 12"]) -> Float[Array, "F Cj"]:
