@@ -1,6 +1,7 @@
 """Compiled programs: the guard against the kernel's memory-map limit
 (gojax.solver.release_compiled_if_needed), the program cache and its warm-up (``gojax warmup``)."""
 
+import json
 import sys
 from pathlib import Path
 
@@ -120,6 +121,44 @@ def test_warm_up_compiles_the_programs_that_solve_then_loads(tmp_path):
     out, after_hard = run("hard")  # two steps only: most frames go to the fallback
     assert int(out.split("fallback_frames")[1]) > 0
     assert len(after_hard) == len(warmed) + 1 and set(warmed) <= set(after_hard)  # a new main program; the rest reused
+
+
+_WARM_THEN_SOLVE_STAGED = """
+import sys, json, numpy as np, gojax as gj
+gj.configure(cache=sys.argv[1])
+from gojax.study.synthetic import subject_model
+if sys.argv[2] == "warm":
+    print(gj.solver.warm_up(subject_model("PSS", "right"), fallback=False))
+else:
+    model, trial, _ = gj.synthetic.walking_trial(joints="PSS", n_frames=40, noise_mm=1.0, sta_mm=3.0)
+    sol = gj.solve(model, trial)
+    assert bool(np.all(sol.converged)) and sol.timing.staged and sol.timing.fallback_frames == 0, sol.report()
+"""
+
+
+def test_warm_up_of_a_staged_model_stores_the_two_programs_that_solve_runs(tmp_path):
+    """A model with a parallel mechanism is solved by two programs (the spherical first stage,
+    then the solve from it); ``gojax warmup``'s function stores both, under the labels that
+    ``main_program_labels`` gives for preloading, and a later process's solve adds no program."""
+    import subprocess
+
+    cache = tmp_path / "cache"
+
+    def run(mode):
+        out = subprocess.run(
+            [sys.executable, "-c", _WARM_THEN_SOLVE_STAGED, str(cache), mode],
+            capture_output=True,
+            text=True,
+            timeout=900,
+        )
+        assert out.returncode == 0, out.stderr[-3000:]
+        return sorted(p.name for p in (cache / "gojax-programs").glob("*.bin"))
+
+    warmed = run("warm")
+    assert len(warmed) == 2 and sum(name.startswith("start-") for name in warmed) == 1, warmed
+    labels = json.loads((cache / "gojax-programs" / "labels.json").read_text())
+    assert set(gj.solver.main_program_labels([{"right": "PSS"}])) == set(labels), labels
+    assert run("plain") == warmed
 
 
 def test_warmup_command_refuses_what_it_cannot_do(tmp_path):
@@ -285,32 +324,37 @@ def test_jaxlib_versions_are_compared_by_number(monkeypatch, installed, answer):
 
 
 def test_exported_programs_are_loaded_one_thread_at_a_time(tmp_path, monkeypatch):
-    """A preload in a second thread and the solve's own load never deserialise or compile exported
-    programs at the same time. With both at once (a preload of the program that another gojax
-    version stored under the label, while the solve loads its own), ``gojax solve`` crashed with a
-    segmentation fault in 3 of 3 tries (jaxlib 0.10.2); here the loading is a stand-in that
-    records how many threads are inside it."""
-    import json
+    """A preload in a second thread and the solve's own load never deserialise or lower exported
+    programs at the same time; their XLA compilations may run side by side. With both loads
+    at once (a preload of the program that another gojax version stored under the label, while
+    the solve loads its own), ``gojax solve`` crashed with a segmentation fault in 3 of 3 tries
+    (jaxlib 0.10.2); here the loading and the compilation are stand-ins that record how many
+    threads are inside each."""
     import threading
     import time
 
     from gojax import _cache
 
-    inside, most, count = [0], [0], threading.Lock()
+    count = threading.Lock()
+    inside = {"load": [0, 0], "compile": [0, 0]}  # [now, most]
 
-    def stand_in(exported, lapack, quick=False):
-        with count:
-            inside[0] += 1
-            most[0] = max(most[0], inside[0])
-        time.sleep(0.3)
-        with count:
-            inside[0] -= 1
-        return lambda *xs: ()
+    def stand_in(part, result, seconds):
+        def run(*args, **kwargs):
+            with count:
+                inside[part][0] += 1
+                inside[part][1] = max(inside[part][1], inside[part][0])
+            time.sleep(seconds)
+            with count:
+                inside[part][0] -= 1
+            return result
+
+        return run
 
     monkeypatch.setattr(_cache, "program_folder", lambda: tmp_path)
     monkeypatch.setattr(_cache, "_PROGRAMS", {})
     monkeypatch.setattr(_cache, "_load", lambda path: ("an exported program", False))
-    monkeypatch.setattr(_cache, "_exported_program", stand_in)
+    monkeypatch.setattr(_cache, "_lowered_exported", stand_in("load", "a lowered program", 0.2))
+    monkeypatch.setattr(_cache, "_compile", stand_in("compile", lambda *xs: (), 0.5))
     (tmp_path / _cache.PROGRAM_INDEX).write_text(json.dumps({"another version's": ["solve", "0" * 64]}))
     preload = threading.Thread(target=_cache.preload_programs, args=(["another version's"],))
     own = threading.Thread(target=_cache.run_program, args=("solve", lambda s, d: (), None, (np.zeros(3),)))
@@ -320,7 +364,8 @@ def test_exported_programs_are_loaded_one_thread_at_a_time(tmp_path, monkeypatch
     preload.join()
     own.join()
     assert len(_cache._PROGRAMS) == 2  # both programs were made
-    assert most[0] == 1
+    assert inside["load"][1] == 1
+    assert inside["compile"][1] == 2  # the solve's load waited for the preload's, not for its compilation
 
 
 def test_a_stored_program_is_marked_by_whether_it_calls_lapack(tmp_path, monkeypatch):

@@ -22,11 +22,11 @@ def fresh_tiers(tmp_path, monkeypatch):
     """A program folder of its own and no program in memory (as a new process), the level of
     each program made recorded: ``[True (quick) / False (optimised), ...]``."""
     levels = []
-    made = _cache._exported_program
+    made = _cache._compile
 
-    def recording(exported, lapack, quick=False):
+    def recording(lowered, quick=False):
         levels.append(quick)
-        return made(exported, lapack, quick)
+        return made(lowered, quick)
 
     def new_process(folder=tmp_path):
         monkeypatch.setattr(_cache, "program_folder", lambda: folder)
@@ -34,7 +34,7 @@ def fresh_tiers(tmp_path, monkeypatch):
         for name, empty in (("OPTIMISED", set()), ("LABELS_OPTIMISED", set()), ("QUICK_FRAMES", {})):
             monkeypatch.setattr(_tiers, name, empty)
 
-    monkeypatch.setattr(_cache, "_exported_program", recording)
+    monkeypatch.setattr(_cache, "_compile", recording)
     new_process()
     return levels, new_process
 

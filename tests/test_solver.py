@@ -186,6 +186,41 @@ def test_fallback_methods_run_in_turn_give_what_one_chained_program_gives():
     assert bool(np.all(np.asarray(out.used_fallback)[need])) and not bool(np.any(np.asarray(out.used_fallback)[near]))
 
 
+def test_a_staged_model_solved_as_two_programs_gives_what_one_program_gives():
+    """On one device, a model with a parallel mechanism is solved by two programs (the spherical
+    first stage, then the solve from it: ``gojax.solver._programs.staged_solve``, compiled side by
+    side); inside ``jax.jit`` (``solve_arrays``) by one. Every frame's q, result code, steps and
+    multipliers agree, on both limbs with PPS and on a trial with frames lacking markers; the
+    solve's compile time counts both programs'."""
+    from gojax.solver import _solve
+
+    model, trial, _ = gj.synthetic.walking_trial(
+        joints="PPS", n_frames=60, side="both", noise_mm=2.0, sta_mm=10.0, seed=9
+    )
+    markers = np.array(trial.select(model.marker_labels))
+    markers[5:9, :6] = np.nan  # a few frames without the markers of some segments
+    solver = gj.Solver(fallback=(), compilation="optimised")
+    calls = []
+    real = _solve.staged_solve
+    monkey = lambda *a, **k: calls.append(1) or real(*a, **k)  # noqa: E731
+    _solve.staged_solve = monkey
+    try:
+        two = gj.solve(model, markers, solver)
+    finally:
+        _solve.staged_solve = real
+    assert calls and two.timing.staged
+    one = jax.jit(lambda m: gj.solver.solve_arrays(model, _solve._main_settings(solver), m, None))(markers)
+    np.testing.assert_array_equal(np.asarray(two.result), np.asarray(one.result))
+    assert int(np.sum(np.asarray(two.result) == TOO_FEW_MARKERS)) == 4
+    assert int(np.sum(np.asarray(two.result) == SUCCESS)) == 56
+    np.testing.assert_array_equal(np.asarray(two.steps), np.asarray(one.steps))
+    np.testing.assert_allclose(np.asarray(two.q), np.asarray(one.q), rtol=0, atol=1e-12, equal_nan=True)
+    # the multipliers solve a system built from q: its rounding, amplified (seen: 2e-9 relative)
+    np.testing.assert_allclose(
+        np.asarray(two.multipliers), np.asarray(one.multipliers), rtol=1e-7, atol=1e-12, equal_nan=True
+    )
+
+
 def test_missing_markers_get_zero_weight_and_are_reported():
     model, trial, truth = gj.synthetic.walking_trial(joints="SHS", n_frames=40)
     markers = trial.select(model.marker_labels).copy()

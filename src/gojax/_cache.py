@@ -242,12 +242,11 @@ def _compile(lowered, quick: bool = False):
     return lowered.compile(compiler_options=extra) if extra else lowered.compile()
 
 
-def _compiled(program, avals, lapack: bool, quick: bool = False):
-    """``program`` (a :func:`jax.jit` function) lowered for ``avals`` and compiled (or its
-    compilation read from JAX's persistent cache). Lowering a call of an exported program sets
-    up JAX's CPU LAPACK kernels, whatever the program: that imports scipy, a third of a second
-    of a warm ``gojax solve``. For a program without a LAPACK call (``lapack`` false: the main
-    solver's), that set-up is skipped during its lowering."""
+def _lowered(program, avals, lapack: bool):
+    """``program`` (a :func:`jax.jit` function) lowered for ``avals``. Lowering a call of an
+    exported program sets up JAX's CPU LAPACK kernels, whatever the program: that imports
+    scipy, a third of a second of a warm ``gojax solve``. For a program without a LAPACK call
+    (``lapack`` false: the main solver's), that set-up is skipped during its lowering."""
     if not lapack:
         try:
             from jax._src.export import _export
@@ -256,18 +255,18 @@ def _compiled(program, avals, lapack: bool, quick: bool = False):
         except (ImportError, AttributeError):  # another JAX: its own set-up stays
             lapack = True
     if lapack:
-        return _compile(program.lower(*avals), quick)
+        return program.lower(*avals)
     _export._ensure_backends_initialized = lambda platforms: None
     try:
-        return _compile(program.lower(*avals), quick)
+        return program.lower(*avals)
     finally:
         _export._ensure_backends_initialized = setup
 
 
-def _exported_program(exported, lapack: bool, quick: bool = False):
-    """The compiled program of an exported one (:func:`_compiled` of its call, for its own inputs)."""
+def _lowered_exported(exported, lapack: bool):
+    """The call of an exported program, lowered for its own inputs (:func:`_lowered`)."""
     avals = [jax.ShapeDtypeStruct(a.shape, a.dtype, weak_type=a.weak_type) for a in exported.in_avals]
-    return _compiled(jax.jit(exported.call), avals, lapack, quick)
+    return _lowered(jax.jit(exported.call), avals, lapack)
 
 
 def _calls_lapack(exported) -> bool:
@@ -332,6 +331,23 @@ def run_program(name: str, fn: Callable, static, dynamic, *, label: str | None =
     ready (compiled in this process, or stored by an earlier one: :data:`TIERS_INDEX`); the
     caller decides by :func:`use_quick`. Both give the same results to rounding.
     """
+    program, leaves = _program_of(name, fn, static, dynamic, label, quick)
+    return program(*leaves)
+
+
+def prepare_program(
+    name: str, fn: Callable, static, dynamic, *, label: str | None = None, quick: bool = False, then=None
+) -> None:
+    """Make ready, without running it, the program that :func:`run_program` with these
+    arguments would run (``dynamic``'s leaves may be :class:`jax.ShapeDtypeStruct`): loaded or
+    traced, and compiled. ``then`` (a function of no argument), when given, is called once in
+    this thread as soon as the program's tracing or loading is done, before its XLA compilation:
+    another thread that it starts can then trace its own program while this one compiles
+    (:func:`gojax.solver.solve` compiles the two programs of a staged model so)."""
+    _program_of(name, fn, static, dynamic, label, quick, then)
+
+
+def _program_of(name, fn, static, dynamic, label, quick, then=None):
     leaves, treedef = jax.tree_util.tree_flatten(dynamic)
     key = _program_key(name, static, treedef, leaves)
     quick = quick and not _tiers.optimised_ready(key, key in _PROGRAMS, program_folder())
@@ -342,24 +358,30 @@ def run_program(name: str, fn: Callable, static, dynamic, *, label: str | None =
         if program is not None and time.perf_counter() - t0 > 1e-3:  # prepared by another thread meanwhile
             jax.monitoring.record_event_duration_secs(PROGRAM_LOAD_EVENT, time.perf_counter() - t0)
         if program is None:
-            program = _PROGRAMS[slot] = _prepare(name, fn, static, treedef, leaves, key, label, quick)
+            program = _PROGRAMS[slot] = _prepare(name, fn, static, treedef, leaves, key, label, quick, then)
+            then = None
+    if then is not None:
+        then()
     if not quick and label is not None:
         _tiers.LABELS_OPTIMISED.add(label)
-    return program(*leaves)
+    return program, leaves
 
 
-def _prepare(name: str, fn: Callable, static, treedef, leaves, key: str, label: str | None, quick: bool = False):
+def _prepare(name: str, fn: Callable, static, treedef, leaves, key: str, label, quick: bool = False, then=None):
     """The compiled program of ``key`` (quick or optimised): loaded from the program cache, or
-    traced (and stored)."""
+    traced (and stored); ``then`` is called between the two (:func:`prepare_program`)."""
     avals = [jax.ShapeDtypeStruct(np.shape(x), x.dtype, weak_type=bool(getattr(x, "weak_type", False))) for x in leaves]
     flat = jax.jit(lambda *xs: tuple(fn(static, jax.tree_util.tree_unflatten(treedef, xs))))
     folder = program_folder()
     if folder is None:
-        return _compile(flat.lower(*avals), quick)
+        lowered = flat.lower(*avals)
+        if then is not None:
+            then()
+        return _compile(lowered, quick)
     from jax import export
 
     path = _entry(folder, name, key)
-    with _EXPORT_LOCK:  # one thread at a time exports, deserialises or compiles an exported program
+    with _EXPORT_LOCK:  # one thread at a time exports, deserialises or lowers an exported program
         t0 = time.perf_counter()
         loaded = _load(path)
         if loaded is not None:
@@ -375,10 +397,13 @@ def _prepare(name: str, fn: Callable, static, treedef, leaves, key: str, label: 
         if label is not None:
             _remember(folder, label, name, key)
         # the program later processes load: one XLA compilation (or a read of JAX's cache)
-        program = _exported_program(exported, lapack, quick)
-        if not quick:
-            _tiers.note_optimised(folder, key)
-        return program
+        lowered = _lowered_exported(exported, lapack)
+    if then is not None:
+        then()
+    program = _compile(lowered, quick)
+    if not quick:
+        _tiers.note_optimised(folder, key)
+    return program
 
 
 def use_quick(label: str, frames: int) -> bool:
@@ -391,12 +416,14 @@ def use_quick(label: str, frames: int) -> bool:
     return _tiers.take_quick(label, frames, folder, stored)
 
 
-#: Held while a thread exports, deserialises or compiles an exported program (:func:`_prepare`,
-#: :func:`preload_programs`). Two threads doing so at once (a preload of a program stored under the
-#: label by another gojax version, while the solve loads its own) crashed the process with a
-#: segmentation fault in each of 3 tries with jaxlib 0.10.2 (and in 7 commands run one after
-#: another, alternating two gojax versions on one cache folder); one at a time, in none of 2 tries
-#: (``tests/test_cache.py`` checks the exclusion). Taken after a key's lock, never before.
+#: Held while a thread exports, deserialises or lowers an exported program (:func:`_prepare`,
+#: :func:`preload_programs`); XLA's compilations of the lowered programs run outside it, side by
+#: side (the two programs of a staged solve). Without the lock, a preload of the program that
+#: another gojax version stored under the label, while the solve loaded its own, crashed the
+#: process with a segmentation fault in each of 3 tries (jaxlib 0.10.2; 7 commands alternating two
+#: versions on one cache folder). With it (over the compilations too, until they were let run side
+#: by side), in none of 2; since, in none of 18 (SSS and PPS, two versions alternated on one cache
+#: folder). ``tests/test_cache.py`` checks the exclusion. Taken after a key's lock, never before.
 _EXPORT_LOCK = threading.Lock()
 
 
@@ -460,7 +487,8 @@ def preload_programs(labels, quick: bool | None = None) -> list[str]:
                     loaded = _load(_entry(folder, name, key))
                     if loaded is None:
                         continue
-                    _PROGRAMS[slot] = _exported_program(*loaded, level_quick)
+                    lowered = _lowered_exported(*loaded)
+                _PROGRAMS[slot] = _compile(lowered, level_quick)
                 if not level_quick:
                     _tiers.note_optimised(folder, key)
         ready.append(label)

@@ -23,7 +23,7 @@ from ._results import NONFINITE, SUCCESS, TOO_FEW_MARKERS, Solution
 from ._settings import RigidSQP, Solver
 from ._sqp import constraint_violation, solve_sqp
 
-__all__ = ["solve_arrays", "take_where", "is_staged"]
+__all__ = ["solve_arrays", "start_arrays", "take_where", "is_staged"]
 
 
 def is_staged(model: Model, solver: Solver) -> bool:
@@ -81,6 +81,51 @@ def _run_method(model, solver: Solver, method, q0, lam0, m, weights, moments, mu
     return batched(model, method, solver.constraint_tol, q0, lam0, m, weights)
 
 
+def _frames_to_solve(model: Model, markers, q_init):
+    """What :func:`solve_arrays` iterates on (``model`` and ``markers`` without gradients):
+    ``(visible, m, weights, moments, q0, frame_ok, given)``: the visible markers, the markers
+    and weights solved (NaN as weight 0), their moments, the start of every frame (``q_init``
+    where it gives one, else the marker-based guess), the frames whose pose the markers
+    determine, and those ``q_init`` starts (None without it). Frames whose pose cannot be
+    determined are solved on a harmless stand-in (the first determined frame) and reported as
+    TOO_FEW_MARKERS, so that no NaN enters the batched solve."""
+    F = markers.shape[0]
+    visible = jnp.all(jnp.isfinite(markers), axis=-1)
+    weights = jnp.where(visible, model.marker_weights[None, :], 0.0)
+    weights = jnp.where(weights > 0, weights, 0.0)
+    m = jnp.where(visible[..., None], markers, 0.0)
+    check_segments_have_markers(model)
+    moments = marker_moments(model, m, weights)
+    q0, determined = initial_pose(model, moments)
+    frame_ok = jnp.all(determined, axis=-1)
+    given = None  # the frames that q_init starts
+    if q_init is not None:
+        q_init = jax.lax.stop_gradient(q_init)
+        given = jnp.all(jnp.isfinite(q_init), axis=(-1, -2))
+        q0 = jnp.where(given[:, None, None], q_init, q0)
+    q_stand_in = q0[jnp.argmax(frame_ok)]
+    q0 = jnp.where(frame_ok[:, None, None], q0, q_stand_in)
+    m_stand_in = _frame_markers(model, q_stand_in)
+    m = jnp.where(frame_ok[:, None, None], m, m_stand_in)
+    weights = jnp.where(frame_ok[:, None], weights, model.marker_weights[None, :])
+    moments_stand_in = marker_moments(model, m_stand_in[None], model.marker_weights[None, :])
+    moments = jax.tree_util.tree_map(
+        lambda a, b: jnp.where(frame_ok.reshape((F,) + (1,) * (a.ndim - 1)), a, b), moments, moments_stand_in
+    )  # the moments of the markers solved (stand-ins included), computed once
+    return visible, m, weights, moments, q0, frame_ok, given
+
+
+@eqx.filter_jit
+def start_arrays(model: Model, solver: Solver, markers: Float[Array, "F M 3"]) -> Float[Array, "F S 12"]:
+    """The start of every frame of a staged model (:func:`is_staged`): the marker-based guess
+    moved by the spherical first stage, from which :func:`solve_arrays` iterates when it is
+    given no ``q_init``. :func:`solve_arrays` of these as ``q_init``, with ``staged="never"``,
+    is the same solve in two programs (:func:`gojax.solver.solve` compiles them side by side)."""
+    model, markers = jax.lax.stop_gradient(model), jax.lax.stop_gradient(markers)
+    _, m, weights, moments, q0, _, _ = _frames_to_solve(model, markers, None)
+    return _spherical_start(model, solver, q0, m, weights, moments)
+
+
 @eqx.filter_jit
 def solve_arrays(
     model: Model, solver: Solver, markers: Float[Array, "F M 3"], q_init: Float[Array, "F S 12"] | None
@@ -98,30 +143,7 @@ def solve_arrays(
     differentiable, markers_diff = model, markers
     model, markers = jax.lax.stop_gradient(model), jax.lax.stop_gradient(markers)
     F = markers.shape[0]
-    visible = jnp.all(jnp.isfinite(markers), axis=-1)
-    weights = jnp.where(visible, model.marker_weights[None, :], 0.0)
-    weights = jnp.where(weights > 0, weights, 0.0)
-    m = jnp.where(visible[..., None], markers, 0.0)
-    check_segments_have_markers(model)
-    moments = marker_moments(model, m, weights)
-    q0, determined = initial_pose(model, moments)
-    frame_ok = jnp.all(determined, axis=-1)
-    given = None  # the frames that q_init starts
-    if q_init is not None:
-        q_init = jax.lax.stop_gradient(q_init)
-        given = jnp.all(jnp.isfinite(q_init), axis=(-1, -2))
-        q0 = jnp.where(given[:, None, None], q_init, q0)
-    # Frames whose pose cannot be determined are solved on a harmless stand-in and
-    # reported as TOO_FEW_MARKERS, so that no NaN enters the batched solve.
-    q_stand_in = q0[jnp.argmax(frame_ok)]
-    q0 = jnp.where(frame_ok[:, None, None], q0, q_stand_in)
-    m_stand_in = _frame_markers(model, q_stand_in)
-    m = jnp.where(frame_ok[:, None, None], m, m_stand_in)
-    weights = jnp.where(frame_ok[:, None], weights, model.marker_weights[None, :])
-    moments_stand_in = marker_moments(model, m_stand_in[None], model.marker_weights[None, :])
-    moments = jax.tree_util.tree_map(
-        lambda a, b: jnp.where(frame_ok.reshape((F,) + (1,) * (a.ndim - 1)), a, b), moments, moments_stand_in
-    )  # the moments of the markers solved (stand-ins included), computed once
+    visible, m, weights, moments, q0, frame_ok, given = _frames_to_solve(model, markers, q_init)
     if is_staged(model, solver):
         if given is None:
             q0 = _spherical_start(model, solver, q0, m, weights, moments)

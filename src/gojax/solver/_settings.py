@@ -144,8 +144,9 @@ class Solver(eqx.Module):
             wrong assembly branch; "always" or "never". Skipped for the frames that
             ``q_init`` starts.
         spherical_start: the :class:`RigidSQP` settings of that first stage: a start, not
-            an answer, so a few loose steps (in the same compiled program as the final
-            solve, sharing its marker moments and marker-based guess).
+            an answer, so a few loose steps from the same marker-based guess (inside
+            ``jax.jit``, in the final solve's program; outside it, on one device, in a
+            program of its own, compiled beside the final solve's).
         padding: :class:`Padding` of the trial (outside ``jax.jit`` only).
         compilation: how the programs of a call outside ``jax.jit`` are compiled (the same
             solutions: ``q`` to rounding where the step counts agree; :mod:`gojax._tiers`):

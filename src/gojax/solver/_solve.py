@@ -5,7 +5,8 @@
 1. the trial's markers in the model's order; model markers that the trial lacks are
    missing in every frame (and a warning names them);
 2. for a model with a parallel mechanism, a few first steps with spherical knee and ankle
-   that start the final solve (:attr:`Solver.staged`, in the same compiled program), so
+   that start the final solve (:attr:`Solver.staged`; on one device, a program of its own
+   that XLA compiles beside the final solve's: ``gojax.solver._programs.staged_solve``), so
    that no frame lands on a wrong assembly branch;
 3. the frames in which a segment has fewer than three visible markers left out (reported as
    ``TOO_FEW_MARKERS``, not solved), the others cut into chunks of a fixed number of frames
@@ -29,8 +30,6 @@ markers by implicit differentiation, whichever path ran.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import threading
 import time
 from collections.abc import Sequence
 
@@ -41,7 +40,6 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float
 
-from .._cache import PROGRAM_LOAD_EVENT, run_program, use_quick
 from .._config import float64
 from .._errors import InputError
 from ..model._model import Model
@@ -49,6 +47,16 @@ from ._core import is_staged, solve_arrays
 from ._initial import frames_with_enough_markers
 from ._markers import as_marker_array
 from ._padding import pad_markers, padded_model
+from ._programs import (
+    _compile_clock,
+    _listen_for_compilation,
+    _main_settings,
+    _quick,
+    _solve_chunk,
+    main_program_labels,
+    program_label,
+    staged_solve,
+)
 from ._results import _SOLUTION_ARRAYS, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import Solver
 from ._trial_frames import nearest_converged, with_unsolved_frames
@@ -57,29 +65,6 @@ __all__ = ["solve", "warm_up", "frame_sharding", "FALLBACK_CHUNK", "program_labe
 
 #: Frames per call of a fallback method (the frames that need one, padded to a multiple of it).
 FALLBACK_CHUNK = 16
-
-_COMPILE_EVENTS = (
-    PROGRAM_LOAD_EVENT,
-    "/jax/core/compile/jaxpr_trace_duration",
-    "/jax/core/compile/jaxpr_to_mlir_module_duration",
-    "/jax/core/compile/backend_compile_duration",
-)
-_compile_clock = threading.local()
-_listening = False
-
-
-def _listen_for_compilation():
-    global _listening
-    if _listening:
-        return
-    from jax import monitoring
-
-    def on_event(event, duration, **_):
-        if event in _COMPILE_EVENTS:
-            _compile_clock.seconds = getattr(_compile_clock, "seconds", 0.0) + float(duration)
-
-    monitoring.register_event_duration_secs_listener(on_event)
-    _listening = True
 
 
 def frame_sharding(devices=None) -> NamedSharding:
@@ -90,59 +75,6 @@ def frame_sharding(devices=None) -> NamedSharding:
 
 def _traced(*trees) -> bool:
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(trees))
-
-
-def _solve_program(static, dynamic) -> tuple:
-    (model_static, solver), (model_arrays, markers, q_init) = static, dynamic
-    sol = solve_arrays(eqx.combine(model_arrays, model_static), solver, markers, q_init)
-    return tuple(getattr(sol, f) for f in _SOLUTION_ARRAYS)
-
-
-def _solve_chunk(
-    model: Model, solver: Solver, markers, q_init, sharding, label: str | None = None, quick: bool = False
-) -> Solution:
-    """:func:`solve_arrays` on concrete arrays; on one device, by a program of the program
-    cache (:func:`gojax.solver.run_program`: no tracing when it was compiled before, in this
-    process or, with the persistent cache on, in an earlier one), noted under ``label``
-    (:func:`program_label`, made once by the caller for all its chunks); ``quick``: its quick
-    program, unless the optimised one is ready (:func:`_quick`)."""
-    if sharding is not None:
-        return solve_arrays(model, solver, jax.device_put(jnp.asarray(markers), sharding), q_init)
-    arrays, static = eqx.partition(model, eqx.is_array)
-    out = run_program("solve", _solve_program, (static, solver), (arrays, markers, q_init), label=label, quick=quick)
-    return Solution(**dict(zip(_SOLUTION_ARRAYS, out)))
-
-
-def program_label(joint_models: dict, solver: Solver, frames: int, started: bool = False) -> str:
-    """What a program of :func:`solve` is for, as the program cache notes it
-    (:func:`gojax.solver.preload_programs`): the joint model of each limb (``{side: "PPS"}``, as
-    :attr:`Model.joint_models`), the settings of the program (those of the main program:
-    ``solver`` without its fallbacks), its frames and whether it takes a ``q_init``."""
-    limbs = ",".join(f"{side}:{joint_models[side]}" for side in sorted(joint_models))
-    digest = hashlib.sha256(repr(solver).encode()).hexdigest()[:12]
-    return f"solve {limbs} {frames} frames{' q_init' if started else ''} {digest}"
-
-
-def main_program_labels(joint_models: Sequence[dict], solver: Solver | None = None) -> list[str]:
-    """The labels (:func:`program_label`) of the main programs that :func:`solve` runs for models
-    of these ``joint_models`` on one device, without a ``q_init``: what a command can hand to
-    :func:`gojax.solver.preload_programs` before it has built its models."""
-    solver = Solver() if solver is None else solver
-    return [program_label(j, _main_settings(solver), solver.padding.chunk_frames) for j in joint_models]
-
-
-def _main_settings(solver: Solver) -> Solver:
-    """The settings of the main program: ``solver`` without its fallback methods (and with the
-    default :attr:`Solver.compilation`: how a program is compiled is not part of what it is)."""
-    return dataclasses.replace(solver, fallback=(), compilation="tiered")
-
-
-def _quick(compilation: str, label: str, frames: int) -> bool:
-    """Whether a call of ``frames`` frames takes the quick program of ``label``
-    (:attr:`Solver.compilation`; "tiered": :func:`gojax.solver.use_quick`, which counts them)."""
-    if compilation == "tiered":
-        return use_quick(label, frames)
-    return compilation == "quick"
 
 
 def _fallback_settings(solver: Solver, model: Model, started: bool = True) -> list[Solver]:
@@ -167,6 +99,9 @@ def _concrete(
     ``positions``: each frame's place in its trial, :func:`nearest_converged`).
     Returns the solution and the number of frames the fallback re-solved."""
     main = _main_settings(solver)
+    if sharding is None and q_init is None and is_staged(model, main):  # two programs (staged_solve)
+        parts = staged_solve(model, main, markers, chunk, solver.compilation)
+        return _fallback(model, solver, _join(parts, True), markers, q_init, starts, positions)
     label = program_label(model.joint_models, main, chunk, q_init is not None)  # once: it reads every joint
     quick = sharding is None and _quick(solver.compilation, label, markers.shape[0])
     parts = []
@@ -453,13 +388,17 @@ def warm_up(model: Model, solver: Solver | None = None, *, fallback: bool = True
             name = f"fallback {type(method).__name__}"
             chunks[name if name not in chunks else f"{name} ({k + 1})"] = (settings, FALLBACK_CHUNK)
     seconds = {}
+    quick = solver.compilation == "quick"
     for name, (settings, frames) in chunks.items():
         t0 = time.perf_counter()
         missing = np.full((frames, model.n_markers, 3), np.nan)
-        q_init = np.full((frames, model.n_segments, 12), np.nan) if name != "solve" else None
-        label = program_label(model.joint_models, settings, frames, q_init is not None)
-        quick = solver.compilation == "quick"
-        jax.block_until_ready(_solve_chunk(model, settings, missing, q_init, None, label, quick).q)
+        if name == "solve" and is_staged(model, settings):  # its two programs, as solve runs them
+            parts = staged_solve(model, settings, missing, frames, "quick" if quick else "optimised")
+            jax.block_until_ready([p.q for p in parts])
+        else:
+            q_init = np.full((frames, model.n_segments, 12), np.nan) if name != "solve" else None
+            label = program_label(model.joint_models, settings, frames, q_init is not None)
+            jax.block_until_ready(_solve_chunk(model, settings, missing, q_init, None, label, quick).q)
         seconds[name] = time.perf_counter() - t0
     return seconds
 

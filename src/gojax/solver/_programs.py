@@ -1,0 +1,187 @@
+"""The compiled programs of :func:`gojax.solve`: what each computes, how it is labelled in the
+program cache, which build it takes, and the two programs of a staged model.
+
+A model with a parallel mechanism starts every frame from a few steps of its spherical version
+(:attr:`Solver.staged`). On one device, :func:`gojax.solve` runs this spherical first stage and
+the solve from it as two programs (:func:`staged_solve`), the same computation as
+:func:`gojax.solver.solve_arrays` in one: XLA compiles each program on one core, so the second
+core compiles the first program while Python traces the second (a first ``gojax solve --model
+PPS``, both limbs, compiles in about 1 s less).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import threading
+import time
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._cache import PROGRAM_LOAD_EVENT, prepare_program, run_program, use_quick
+from ..model._model import Model
+from ._core import solve_arrays, start_arrays
+from ._results import _SOLUTION_ARRAYS, Solution
+from ._settings import Solver
+
+__all__ = ["program_label", "main_program_labels", "staged_solve"]
+
+_COMPILE_EVENTS = (
+    PROGRAM_LOAD_EVENT,
+    "/jax/core/compile/jaxpr_trace_duration",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    "/jax/core/compile/backend_compile_duration",
+)
+_compile_clock = threading.local()
+_listening = False
+
+
+def _listen_for_compilation():
+    global _listening
+    if _listening:
+        return
+    from jax import monitoring
+
+    def on_event(event, duration, **_):
+        if event in _COMPILE_EVENTS:
+            _compile_clock.seconds = getattr(_compile_clock, "seconds", 0.0) + float(duration)
+
+    monitoring.register_event_duration_secs_listener(on_event)
+    _listening = True
+
+
+def _solve_program(static, dynamic) -> tuple:
+    (model_static, solver), (model_arrays, markers, q_init) = static, dynamic
+    sol = solve_arrays(eqx.combine(model_arrays, model_static), solver, markers, q_init)
+    return tuple(getattr(sol, f) for f in _SOLUTION_ARRAYS)
+
+
+def _solve_chunk(
+    model: Model, solver: Solver, markers, q_init, sharding, label: str | None = None, quick: bool = False
+) -> Solution:
+    """:func:`solve_arrays` on concrete arrays; on one device, by a program of the program
+    cache (:func:`gojax.solver.run_program`: no tracing when it was compiled before, in this
+    process or, with the persistent cache on, in an earlier one), noted under ``label``
+    (:func:`program_label`, made once by the caller for all its chunks); ``quick``: its quick
+    program, unless the optimised one is ready (:func:`_quick`)."""
+    if sharding is not None:
+        return solve_arrays(model, solver, jax.device_put(jnp.asarray(markers), sharding), q_init)
+    arrays, static = eqx.partition(model, eqx.is_array)
+    out = run_program("solve", _solve_program, (static, solver), (arrays, markers, q_init), label=label, quick=quick)
+    return Solution(**dict(zip(_SOLUTION_ARRAYS, out)))
+
+
+def program_label(joint_models: dict, solver: Solver, frames: int, started: bool = False, stage: str = "solve") -> str:
+    """What a program of :func:`solve` is for, as the program cache notes it
+    (:func:`gojax.solver.preload_programs`): the joint model of each limb (``{side: "PPS"}``, as
+    :attr:`Model.joint_models`), the settings of the program (those of the main program:
+    ``solver`` without its fallbacks), its frames, whether it takes a ``q_init``, and its
+    stage ("solve"; "start": the spherical first stage of a staged model, :func:`staged_solve`)."""
+    limbs = ",".join(f"{side}:{joint_models[side]}" for side in sorted(joint_models))
+    digest = hashlib.sha256(repr(solver).encode()).hexdigest()[:12]
+    return f"{stage} {limbs} {frames} frames{' q_init' if started else ''} {digest}"
+
+
+def main_program_labels(joint_models: Sequence[dict], solver: Solver | None = None) -> list[str]:
+    """The labels (:func:`program_label`) of the main programs that :func:`solve` runs for models
+    of these ``joint_models`` on one device, without a ``q_init``: what a command can hand to
+    :func:`gojax.solver.preload_programs` before it has built its models."""
+    solver = Solver() if solver is None else solver
+    main, chunk = _main_settings(solver), solver.padding.chunk_frames
+    labels = []
+    for j in joint_models:
+        if _staged_joints(j, main):
+            labels += [program_label(j, main, chunk, stage="start"), program_label(j, _from_start(main), chunk, True)]
+        else:
+            labels.append(program_label(j, main, chunk))
+    return labels
+
+
+def _staged_joints(joint_models: dict, solver: Solver) -> bool:
+    """:func:`is_staged` of a model of these joint models (``{side: "PPS"}``)."""
+    if solver.staged == "auto":
+        return any("P" in joints for joints in joint_models.values())
+    return solver.staged == "always"
+
+
+def _from_start(main: Solver) -> Solver:
+    """The settings of the second program of a staged solve (:func:`staged_solve`)."""
+    return dataclasses.replace(main, staged="never")
+
+
+def _main_settings(solver: Solver) -> Solver:
+    """The settings of the main program: ``solver`` without its fallback methods (and with the
+    default :attr:`Solver.compilation`: how a program is compiled is not part of what it is)."""
+    return dataclasses.replace(solver, fallback=(), compilation="tiered")
+
+
+def _quick(compilation: str, label: str, frames: int) -> bool:
+    """Whether a call of ``frames`` frames takes the quick program of ``label``
+    (:attr:`Solver.compilation`; "tiered": :func:`gojax.solver.use_quick`, which counts them)."""
+    if compilation == "tiered":
+        return use_quick(label, frames)
+    return compilation == "quick"
+
+
+def _start_program(static, dynamic) -> tuple:
+    (model_static, solver), (model_arrays, markers) = static, dynamic
+    return (start_arrays(eqx.combine(model_arrays, model_static), solver, markers),)
+
+
+def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, compilation: str) -> list[Solution]:
+    """The solve of a staged model (:func:`gojax.solver.is_staged`) on one device, ``chunk``
+    frames per call (``markers`` has a multiple of ``chunk`` frames; ``main``: the main
+    program's settings, :func:`_main_settings`), as two programs: the spherical first stage
+    (:func:`gojax.solver.start_arrays`, labelled "start") and :func:`solve_arrays` from its
+    result (``q_init``, ``staged="never"``). The same solution as :func:`solve_arrays` of
+    ``main`` without ``q_init`` (``tests/test_solver.py``). The second program is traced or
+    loaded first; while XLA compiles it, a second thread makes the first one ready (tracing
+    it, then compiling it beside the other). The time until both are ready counts as the
+    solve's compilation (:attr:`Timing.compile_seconds`). Returns the chunks' solutions."""
+    from_start = _from_start(main)
+    label_start = program_label(model.joint_models, main, chunk, stage="start")
+    label = program_label(model.joint_models, from_start, chunk, True)
+    frames = markers.shape[0]
+    quick_start, quick = _quick(compilation, label_start, frames), _quick(compilation, label, frames)
+    arrays, static = eqx.partition(model, eqx.is_array)
+    m_aval = jax.ShapeDtypeStruct((chunk,) + markers.shape[1:], markers.dtype)
+    q_aval = jax.ShapeDtypeStruct((chunk, model.n_segments, 12), np.float64)
+    failed = []
+
+    def prepare_start():
+        try:
+            prepare_program(
+                "start", _start_program, (static, main), (arrays, m_aval), label=label_start, quick=quick_start
+            )
+        except BaseException as e:  # noqa: BLE001 - raised again in the caller's thread
+            failed.append(e)
+
+    worker = threading.Thread(target=prepare_start, name="gojax spherical start")
+    before, t0 = getattr(_compile_clock, "seconds", 0.0), time.perf_counter()
+    try:
+        prepare_program(
+            "solve",
+            _solve_program,
+            (static, from_start),
+            (arrays, m_aval, q_aval),
+            label=label,
+            quick=quick,
+            then=worker.start,
+        )
+    finally:
+        if worker.ident is None:  # the preparation failed before it started the other thread
+            worker.start()
+        worker.join()
+    if failed:
+        raise failed[0]
+    _compile_clock.seconds = before + time.perf_counter() - t0  # both programs, side by side
+    parts = []
+    for a in range(0, frames, chunk):  # both programs ready: no compilation from here
+        dynamic = (arrays, markers[a : a + chunk])
+        (q_start,) = run_program("start", _start_program, (static, main), dynamic, label=label_start, quick=quick_start)
+        parts.append(_solve_chunk(model, from_start, markers[a : a + chunk], q_start, None, label, quick))
+    return parts
