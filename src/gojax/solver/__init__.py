@@ -18,12 +18,13 @@ from .._cache import (
     enable_compilation_cache,
     memory_maps,
     preload_programs,
+    prepare_program,
     program_folder,
     release_compiled_if_needed,
     run_program,
     use_quick,
 )
-from ._core import solve_arrays, take_where
+from ._core import is_staged, solve_arrays, start_arrays, take_where
 from ._implicit import implicit_solution
 from ._initial import MIN_MARKERS, frames_with_enough_markers, initial_guess, initial_pose, kabsch_rotation
 from ._joint_jacobians import group_jacobians, joint_groups, joint_jacobian
@@ -31,9 +32,10 @@ from ._markers import MissingMarkersWarning, as_marker_array
 from ._moments import MarkerMoments, marker_moments
 from ._newton import al_frame, batched, kkt_frame, kkt_residual
 from ._padding import pad_markers, padded_model
+from ._programs import main_program_labels, program_label
 from ._results import IMPLAUSIBLE, NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import BATCHINGS, COMPILATIONS, AugmentedLagrangian, KKTNewton, Padding, RigidSQP, Solver
-from ._solve import frame_sharding, main_program_labels, program_label, solve, warm_up
+from ._solve import frame_sharding, solve, warm_up
 from ._sqp import full_multipliers, marker_gradient_hessian, project_to_rigid, solve_sqp
 
 __all__ = [
@@ -42,12 +44,12 @@ __all__ = [
     "COMPILATIONS", "Solution", "Timing", "RESULT_NAMES", "SUCCESS", "NOT_CONVERGED", "NONFINITE", "IMPLAUSIBLE", "TOO_FEW_MARKERS",
     "MissingMarkersWarning",
     # the pieces below it
-    "as_marker_array", "solve_arrays", "take_where", "implicit_solution", "kkt_residual", "kkt_frame", "al_frame",
+    "as_marker_array", "solve_arrays", "start_arrays", "is_staged", "take_where", "implicit_solution", "kkt_residual", "kkt_frame", "al_frame",
     "batched", "padded_model", "pad_markers", "frame_sharding", "MarkerMoments", "marker_moments",
     "MIN_MARKERS", "frames_with_enough_markers", "initial_guess", "initial_pose", "kabsch_rotation", "solve_sqp", "project_to_rigid",
     "full_multipliers", "joint_jacobian", "joint_groups", "group_jacobians", "marker_gradient_hessian",
     # the compilation and program caches and the memory-map guard
-    "enable_compilation_cache", "default_cache_dir", "run_program", "program_folder", "memory_maps",
+    "enable_compilation_cache", "default_cache_dir", "run_program", "prepare_program", "program_folder", "memory_maps",
     "release_compiled_if_needed", "preload_programs", "program_label", "main_program_labels",
     "use_quick", "TIER_FRAMES", "QUICK_OPTIONS",
 ]  # fmt: skip

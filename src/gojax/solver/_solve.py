@@ -53,7 +53,6 @@ from ._programs import (
     _main_settings,
     _quick,
     _solve_chunk,
-    main_program_labels,
     program_label,
     staged_solve,
 )
@@ -61,7 +60,7 @@ from ._results import _SOLUTION_ARRAYS, SUCCESS, TOO_FEW_MARKERS, Solution, Timi
 from ._settings import Solver
 from ._trial_frames import nearest_converged, with_unsolved_frames
 
-__all__ = ["solve", "warm_up", "frame_sharding", "FALLBACK_CHUNK", "program_label", "main_program_labels"]
+__all__ = ["solve", "warm_up", "frame_sharding", "FALLBACK_CHUNK"]
 
 #: Frames per call of a fallback method (the frames that need one, padded to a multiple of it).
 FALLBACK_CHUNK = 16
