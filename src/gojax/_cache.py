@@ -337,14 +337,16 @@ def run_program(name: str, fn: Callable, static, dynamic, *, label: str | None =
 
 def prepare_program(
     name: str, fn: Callable, static, dynamic, *, label: str | None = None, quick: bool = False, then=None
-) -> None:
+) -> Callable:
     """Make ready, without running it, the program that :func:`run_program` with these
     arguments would run (``dynamic``'s leaves may be :class:`jax.ShapeDtypeStruct`): loaded or
-    traced, and compiled. ``then`` (a function of no argument), when given, is called once in
-    this thread as soon as the program's tracing or loading is done, before its XLA compilation:
-    another thread that it starts can then trace its own program while this one compiles
-    (:func:`gojax.solver.solve` compiles the two programs of a staged model so)."""
-    _program_of(name, fn, static, dynamic, label, quick, then)
+    traced, and compiled. Returns it: a function of ``dynamic``'s leaves
+    (``jax.tree_util.tree_leaves``), for calls that skip the program's look-up. ``then`` (a
+    function of no argument), when given, is called once in this thread as soon as the program's
+    tracing or loading is done, before its XLA compilation: another thread that it starts can
+    then trace its own program while this one compiles (:func:`gojax.solver.solve` compiles the
+    two programs of a staged model so)."""
+    return _program_of(name, fn, static, dynamic, label, quick, then)[0]
 
 
 def _program_of(name, fn, static, dynamic, label, quick, then=None):

@@ -11,7 +11,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, Bool, Float
 
 from ..model._joint_models import spherical_version
 from ..model._model import Model, _frame_markers
@@ -81,14 +81,15 @@ def _run_method(model, solver: Solver, method, q0, lam0, m, weights, moments, mu
     return batched(model, method, solver.constraint_tol, q0, lam0, m, weights)
 
 
-def _frames_to_solve(model: Model, markers, q_init):
+def _frames_to_solve(model: Model, markers, q_init, frame_ok=None):
     """What :func:`solve_arrays` iterates on (``model`` and ``markers`` without gradients):
     ``(visible, m, weights, moments, q0, frame_ok, given)``: the visible markers, the markers
     and weights solved (NaN as weight 0), their moments, the start of every frame (``q_init``
     where it gives one, else the marker-based guess), the frames whose pose the markers
-    determine, and those ``q_init`` starts (None without it). Frames whose pose cannot be
-    determined are solved on a harmless stand-in (the first determined frame) and reported as
-    TOO_FEW_MARKERS, so that no NaN enters the batched solve."""
+    determine, and those ``q_init`` starts (None without it). Given ``frame_ok`` (with a
+    ``q_init`` for every frame: :func:`start_arrays`), the marker-based guess is not made.
+    Frames whose pose cannot be determined are solved on a harmless stand-in (the first
+    determined frame) and reported as TOO_FEW_MARKERS, so that no NaN enters the batched solve."""
     F = markers.shape[0]
     visible = jnp.all(jnp.isfinite(markers), axis=-1)
     weights = jnp.where(visible, model.marker_weights[None, :], 0.0)
@@ -96,13 +97,17 @@ def _frames_to_solve(model: Model, markers, q_init):
     m = jnp.where(visible[..., None], markers, 0.0)
     check_segments_have_markers(model)
     moments = marker_moments(model, m, weights)
-    q0, determined = initial_pose(model, moments)
-    frame_ok = jnp.all(determined, axis=-1)
-    given = None  # the frames that q_init starts
-    if q_init is not None:
-        q_init = jax.lax.stop_gradient(q_init)
-        given = jnp.all(jnp.isfinite(q_init), axis=(-1, -2))
-        q0 = jnp.where(given[:, None, None], q_init, q0)
+    if frame_ok is not None:  # every frame started by the caller, who knows the frames solved
+        q0, given = jax.lax.stop_gradient(q_init), jnp.ones(F, bool)
+        frame_ok = jax.lax.stop_gradient(frame_ok)
+    else:
+        q0, determined = initial_pose(model, moments)
+        frame_ok = jnp.all(determined, axis=-1)
+        given = None  # the frames that q_init starts
+        if q_init is not None:
+            q_init = jax.lax.stop_gradient(q_init)
+            given = jnp.all(jnp.isfinite(q_init), axis=(-1, -2))
+            q0 = jnp.where(given[:, None, None], q_init, q0)
     q_stand_in = q0[jnp.argmax(frame_ok)]
     q0 = jnp.where(frame_ok[:, None, None], q0, q_stand_in)
     m_stand_in = _frame_markers(model, q_stand_in)
@@ -116,19 +121,25 @@ def _frames_to_solve(model: Model, markers, q_init):
 
 
 @eqx.filter_jit
-def start_arrays(model: Model, solver: Solver, markers: Float[Array, "F M 3"]) -> Float[Array, "F S 12"]:
-    """The start of every frame of a staged model (:func:`is_staged`): the marker-based guess
-    moved by the spherical first stage, from which :func:`solve_arrays` iterates when it is
-    given no ``q_init``. :func:`solve_arrays` of these as ``q_init``, with ``staged="never"``,
-    is the same solve in two programs (:func:`gojax.solver.solve` compiles them side by side)."""
+def start_arrays(model: Model, solver: Solver, markers: Float[Array, "F M 3"]):
+    """The start ``[F, S, 12]`` of every frame of a staged model (:func:`is_staged`): the
+    marker-based guess moved by the spherical first stage, from which :func:`solve_arrays`
+    iterates when it is given no ``q_init``; and the frames whose pose the markers determine
+    (``[F]`` bool). :func:`solve_arrays` of these (``q_init`` and ``frame_ok``), with
+    ``staged="never"``, is the same solve in two programs (:func:`gojax.solver.solve` compiles
+    them side by side)."""
     model, markers = jax.lax.stop_gradient(model), jax.lax.stop_gradient(markers)
-    _, m, weights, moments, q0, _, _ = _frames_to_solve(model, markers, None)
-    return _spherical_start(model, solver, q0, m, weights, moments)
+    _, m, weights, moments, q0, frame_ok, _ = _frames_to_solve(model, markers, None)
+    return _spherical_start(model, solver, q0, m, weights, moments), frame_ok
 
 
 @eqx.filter_jit
 def solve_arrays(
-    model: Model, solver: Solver, markers: Float[Array, "F M 3"], q_init: Float[Array, "F S 12"] | None
+    model: Model,
+    solver: Solver,
+    markers: Float[Array, "F M 3"],
+    q_init: Float[Array, "F S 12"] | None,
+    frame_ok: Bool[Array, " F"] | None = None,
 ) -> Solution:
     """Solve every frame of ``markers`` (metres, the model's order, NaN missing), from the
     marker-based guess (for a staged model, :func:`is_staged`, moved by the spherical first
@@ -136,14 +147,16 @@ def solve_arrays(
     converged (each under ``lax.cond``: it runs only when some frame needs it).
 
     ``q_init`` (NaN rows: the marker-based guess, moved by the spherical first stage for a
-    staged model) only starts the iterations of the frames it gives. The returned
+    staged model) only starts the iterations of the frames it gives; with ``frame_ok`` (the
+    frames whose pose the markers determine, as :func:`start_arrays` gives them with its
+    starts), every frame starts from ``q_init`` and no marker-based guess is made. The returned
     ``q`` is differentiable in the model's constants and the markers, by implicit
     differentiation of each frame's KKT conditions (:func:`implicit_solution`).
     """
     differentiable, markers_diff = model, markers
     model, markers = jax.lax.stop_gradient(model), jax.lax.stop_gradient(markers)
     F = markers.shape[0]
-    visible, m, weights, moments, q0, frame_ok, given = _frames_to_solve(model, markers, q_init)
+    visible, m, weights, moments, q0, frame_ok, given = _frames_to_solve(model, markers, q_init, frame_ok)
     if is_staged(model, solver):
         if given is None:
             q0 = _spherical_start(model, solver, q0, m, weights, moments)

@@ -129,7 +129,13 @@ def _quick(compilation: str, label: str, frames: int) -> bool:
 
 def _start_program(static, dynamic) -> tuple:
     (model_static, solver), (model_arrays, markers) = static, dynamic
-    return (start_arrays(eqx.combine(model_arrays, model_static), solver, markers),)
+    return start_arrays(eqx.combine(model_arrays, model_static), solver, markers)
+
+
+def _from_start_program(static, dynamic) -> tuple:
+    (model_static, solver), (model_arrays, markers, q_start, frame_ok) = static, dynamic
+    sol = solve_arrays(eqx.combine(model_arrays, model_static), solver, markers, q_start, frame_ok)
+    return tuple(getattr(sol, f) for f in _SOLUTION_ARRAYS)
 
 
 def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, compilation: str) -> list[Solution]:
@@ -137,7 +143,7 @@ def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, co
     frames per call (``markers`` has a multiple of ``chunk`` frames; ``main``: the main
     program's settings, :func:`_main_settings`), as two programs: the spherical first stage
     (:func:`gojax.solver.start_arrays`, labelled "start") and :func:`solve_arrays` from its
-    result (``q_init``, ``staged="never"``). The same solution as :func:`solve_arrays` of
+    results (``q_init`` and ``frame_ok``, ``staged="never"``). The same solution as :func:`solve_arrays` of
     ``main`` without ``q_init`` (``tests/test_solver.py``). The second program is traced or
     loaded first; while XLA compiles it, a second thread makes the first one ready (tracing
     it, then compiling it beside the other). The time until both are ready counts as the
@@ -150,24 +156,27 @@ def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, co
     arrays, static = eqx.partition(model, eqx.is_array)
     m_aval = jax.ShapeDtypeStruct((chunk,) + markers.shape[1:], markers.dtype)
     q_aval = jax.ShapeDtypeStruct((chunk, model.n_segments, 12), np.float64)
-    failed = []
+    ok_aval = jax.ShapeDtypeStruct((chunk,), np.bool_)
+    failed, worked, ready = [], [], {}
 
     def prepare_start():
         try:
-            prepare_program(
+            _compile_clock.seconds = 0.0  # this thread's own
+            ready["start"] = prepare_program(
                 "start", _start_program, (static, main), (arrays, m_aval), label=label_start, quick=quick_start
             )
+            worked.append(_compile_clock.seconds > 0.0)
         except BaseException as e:  # noqa: BLE001 - raised again in the caller's thread
             failed.append(e)
 
     worker = threading.Thread(target=prepare_start, name="gojax spherical start")
     before, t0 = getattr(_compile_clock, "seconds", 0.0), time.perf_counter()
     try:
-        prepare_program(
-            "solve",
-            _solve_program,
+        solve = prepare_program(
+            "from-start",
+            _from_start_program,
             (static, from_start),
-            (arrays, m_aval, q_aval),
+            (arrays, m_aval, q_aval, ok_aval),
             label=label,
             quick=quick,
             then=worker.start,
@@ -178,10 +187,15 @@ def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, co
         worker.join()
     if failed:
         raise failed[0]
-    _compile_clock.seconds = before + time.perf_counter() - t0  # both programs, side by side
+    if (
+        worked[0] or getattr(_compile_clock, "seconds", 0.0) > before
+    ):  # a program loaded or compiled: both, side by side
+        _compile_clock.seconds = before + time.perf_counter() - t0
+    model_leaves = jax.tree_util.tree_leaves(arrays)  # the programs' inputs: these, then the chunk's
     parts = []
-    for a in range(0, frames, chunk):  # both programs ready: no compilation from here
-        dynamic = (arrays, markers[a : a + chunk])
-        (q_start,) = run_program("start", _start_program, (static, main), dynamic, label=label_start, quick=quick_start)
-        parts.append(_solve_chunk(model, from_start, markers[a : a + chunk], q_start, None, label, quick))
+    for a in range(0, frames, chunk):  # both programs ready: called without their look-up
+        m = markers[a : a + chunk]
+        start = ready["start"](*model_leaves, m)
+        out = solve(*model_leaves, m, *start)
+        parts.append(Solution(**dict(zip(_SOLUTION_ARRAYS, out))))
     return parts
