@@ -221,6 +221,24 @@ def test_a_staged_model_solved_as_two_programs_gives_what_one_program_gives():
     )
 
 
+def test_a_staged_solve_is_float64_in_a_process_that_is_not():
+    """The first program of a staged solve is made in a second thread; JAX's float64 switch,
+    which gojax's calls set for their own thread only (``gojax._config.float64``), holds there
+    too: in a process whose default is float32, the solve is the float64 one."""
+    model, trial, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=20, noise_mm=1.0, sta_mm=3.0, seed=2)
+    reference = gj.solve(model, trial)
+    default = bool(jax.config.jax_enable_x64)
+    gj.solver.release_compiled_if_needed(1e-9)  # no program kept: both made again
+    jax.config.update("jax_enable_x64", False)
+    try:
+        sol = gj.solve(model, trial)
+    finally:
+        jax.config.update("jax_enable_x64", default)
+    assert sol.timing.staged and sol.q.dtype == np.float64
+    np.testing.assert_array_equal(np.asarray(sol.result), np.asarray(reference.result))
+    np.testing.assert_allclose(np.asarray(sol.q), np.asarray(reference.q), rtol=0, atol=1e-12)
+
+
 def test_missing_markers_get_zero_weight_and_are_reported():
     model, trial, truth = gj.synthetic.walking_trial(joints="SHS", n_frames=40)
     markers = trial.select(model.marker_labels).copy()

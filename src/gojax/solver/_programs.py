@@ -159,12 +159,15 @@ def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, co
     ok_aval = jax.ShapeDtypeStruct((chunk,), np.bool_)
     failed, worked, ready = [], [], {}
 
+    x64 = bool(jax.config.jax_enable_x64)  # this thread's: gojax's float64 guard sets it per thread
+
     def prepare_start():
         try:
             _compile_clock.seconds = 0.0  # this thread's own
-            ready["start"] = prepare_program(
-                "start", _start_program, (static, main), (arrays, m_aval), label=label_start, quick=quick_start
-            )
+            with jax.enable_x64(x64):
+                ready["start"] = prepare_program(
+                    "start", _start_program, (static, main), (arrays, m_aval), label=label_start, quick=quick_start
+                )
             worked.append(_compile_clock.seconds > 0.0)
         except BaseException as e:  # noqa: BLE001 - raised again in the caller's thread
             failed.append(e)
