@@ -215,6 +215,8 @@ def test_a_staged_model_solved_as_two_programs_gives_what_one_program_gives():
     assert int(np.sum(np.asarray(two.result) == SUCCESS)) == 56
     np.testing.assert_array_equal(np.asarray(two.steps), np.asarray(one.steps))
     np.testing.assert_allclose(np.asarray(two.q), np.asarray(one.q), rtol=0, atol=1e-12, equal_nan=True)
+    with pytest.raises(gj.InputError, match="q_init"):  # the frames solved without the starts they go with
+        gj.solver.solve_arrays(model, solver, markers, None, np.ones(markers.shape[0], bool))
     # the multipliers solve a system built from q: its rounding, amplified (seen: 2e-9 relative)
     np.testing.assert_allclose(
         np.asarray(two.multipliers), np.asarray(one.multipliers), rtol=1e-7, atol=1e-12, equal_nan=True

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
+from .._errors import InputError
 from ..model._joint_models import spherical_version
 from ..model._model import Model, _frame_markers
 from ._implicit import implicit_solution
@@ -153,6 +154,8 @@ def solve_arrays(
     ``q`` is differentiable in the model's constants and the markers, by implicit
     differentiation of each frame's KKT conditions (:func:`implicit_solution`).
     """
+    if frame_ok is not None and q_init is None:
+        raise InputError("solve_arrays: frame_ok comes with the starts it belongs to; give q_init too")
     differentiable, markers_diff = model, markers
     model, markers = jax.lax.stop_gradient(model), jax.lax.stop_gradient(markers)
     F = markers.shape[0]
