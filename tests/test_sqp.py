@@ -311,8 +311,12 @@ def test_groups_that_differ_in_their_segments_share_one_pass_with_the_same_deriv
 
     from gojax.model import _primitives as prims
 
-    class LigamentUnnamed(prims.Ligament):
+    class LigamentUnnamed(prims.Ligament):  # its segments said as a class without the names says them
         segment_fields = ()
+
+        @property
+        def segments(self):
+            return (self.origin_segment, self.insertion_segment)
 
     swapped = eqx.tree_at(
         lambda m: m.joints,

@@ -64,7 +64,11 @@ class JointConstraint(eqx.Module):
 
     @property
     def segments(self) -> tuple[int, ...]:
-        raise NotImplementedError
+        """The segments the primitive reads: its ``segment_fields``' values, in their order (a
+        subclass that names none says them by a ``segments`` property of its own)."""
+        if not self.segment_fields:
+            raise NotImplementedError
+        return tuple(getattr(self, f) for f in self.segment_fields)
 
 
 class Spherical(JointConstraint):
@@ -84,10 +88,6 @@ class Spherical(JointConstraint):
 
     def __call__(self, q):
         return natural.point(q[self.proximal], self.proximal_point) - natural.point(q[self.distal], self.distal_point)
-
-    @property
-    def segments(self):
-        return (self.proximal, self.distal)
 
 
 class AxisAngle(JointConstraint):
@@ -112,10 +112,6 @@ class AxisAngle(JointConstraint):
         a = natural.direction(q[self.segment_a], self.direction_a)
         b = natural.direction(q[self.segment_b], self.direction_b)
         return jnp.atleast_1d(jnp.dot(a, b) - self.value)
-
-    @property
-    def segments(self):
-        return (self.segment_a, self.segment_b)
 
 
 class SphereOnPlane(JointConstraint):
@@ -142,10 +138,6 @@ class SphereOnPlane(JointConstraint):
         n = natural.direction(q[self.plane_segment], self.normal)
         return jnp.atleast_1d(jnp.dot(c - a, n) - self.radius)
 
-    @property
-    def segments(self):
-        return (self.sphere_segment, self.plane_segment)
-
 
 class Ligament(JointConstraint):
     """A ligament of constant length: ``|P - D|^2 - d^2 = 0`` (m^2)."""
@@ -163,10 +155,6 @@ class Ligament(JointConstraint):
         p = natural.point(q[self.origin_segment], self.origin)
         d = natural.point(q[self.insertion_segment], self.insertion)
         return jnp.atleast_1d(jnp.sum((p - d) ** 2) - self.length**2)
-
-    @property
-    def segments(self):
-        return (self.origin_segment, self.insertion_segment)
 
 
 class SphereOnSphere(JointConstraint):
@@ -192,10 +180,6 @@ class SphereOnSphere(JointConstraint):
         cb = natural.point(q[self.segment_b], self.centre_b)
         d = self.radius_a - self.radius_b if self.internal else self.radius_a + self.radius_b
         return jnp.atleast_1d(jnp.sum((ca - cb) ** 2) - d**2)
-
-    @property
-    def segments(self):
-        return (self.segment_a, self.segment_b)
 
 
 class Joint(eqx.Module):

@@ -4,9 +4,10 @@ program cache, which build it takes, and the two programs of a staged model.
 A model with a parallel mechanism starts every frame from a few steps of its spherical version
 (:attr:`Solver.staged`). On one device, :func:`gojax.solve` runs this spherical first stage and
 the solve from it as two programs (:func:`staged_solve`), the same computation as
-:func:`gojax.solver.solve_arrays` in one: XLA compiles each program on one core, so the second
-core compiles the first program while Python traces the second (a first ``gojax solve --model
-PPS``, both limbs, compiles in about 1 s less).
+:func:`gojax.solver.solve_arrays` in one: XLA compiles each program on about one core, so while
+it compiles the solve's program (traced first), a second thread traces and compiles the first
+stage's on the other core (a first ``gojax solve --model PPS``, both limbs, compiles in about
+1 s less).
 """
 
 from __future__ import annotations
