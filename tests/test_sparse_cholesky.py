@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gojax.solver._sqp import _spd_solve, elimination_order, schur_pattern
+from gojax.solver._cholesky import elimination_order, schur_pattern, spd_solve
 
 
 def _tree_pattern(sizes, parents):
@@ -53,7 +53,7 @@ def test_patterned_solve_equals_the_dense_solve_on_trees_of_blocks(sizes, seed, 
     A = np.einsum("fij,fkj->fik", M, M) + n * np.eye(n)  # SPD, with fill where M has none
     A = np.where(pattern, A, 0.0) + np.eye(n) * np.abs(A).sum(-1, keepdims=True)  # the pattern, dominant diagonal
     b = rng.normal(size=(4, n))
-    x = np.asarray(_spd_solve(A, b, pattern))
+    x = np.asarray(spd_solve(A, b, pattern))
     ref = np.linalg.solve(A, b[..., None])[..., 0]
     np.testing.assert_allclose(x, ref, rtol=1e-12, atol=1e-12)
     # a tree of blocks is eliminated without fill
@@ -70,7 +70,7 @@ def test_the_order_eliminates_a_chain_of_joints_from_its_ends():
 
 def test_a_matrix_that_is_not_positive_definite_gives_nan():
     A = np.array([[[1.0, 2.0], [2.0, 1.0]]])
-    assert np.all(np.isnan(np.asarray(_spd_solve(A, np.ones((1, 2)), np.ones((2, 2), bool)))))
+    assert np.all(np.isnan(np.asarray(spd_solve(A, np.ones((1, 2)), np.ones((2, 2), bool)))))
 
 
 @pytest.mark.parametrize("n", [1, 6, 9])
@@ -79,7 +79,7 @@ def test_dense_pattern_is_the_plain_cholesky(n):
     M = rng.normal(size=(3, n, n))
     A = M @ np.swapaxes(M, 1, 2) + n * np.eye(n)
     b = rng.normal(size=(3, n))
-    np.testing.assert_allclose(np.asarray(_spd_solve(A, b)), np.linalg.solve(A, b[..., None])[..., 0], rtol=1e-11)
+    np.testing.assert_allclose(np.asarray(spd_solve(A, b)), np.linalg.solve(A, b[..., None])[..., 0], rtol=1e-11)
 
 
 @pytest.mark.parametrize("joints,side", [("PPS", "right"), ("SSS", "both"), ("PPS", "both"), ("UHS", "left")])

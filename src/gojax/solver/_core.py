@@ -76,6 +76,7 @@ def _run_method(model, solver: Solver, method, q0, lam0, m, weights, moments, mu
             max_steps=method.max_steps,
             chunk_frames=method.chunk_frames,
             max_step=method.max_step,
+            newton_below=method.newton_below,
             moments=moments,
             multipliers=multipliers,
         )

@@ -25,12 +25,15 @@ def _check_batching(b):
 
 
 class RigidSQP(eqx.Module):
-    """Gauss-Newton sequential quadratic programming on the rigid-segment manifold.
+    """Sequential quadratic programming on the rigid-segment manifold: Gauss-Newton steps
+    (and, with ``newton_below``, Newton's near the solution).
 
     Each segment moves rigidly (a rotation about its marker centroid and a translation),
     so only the joint constraints enter the linear algebra; all frames step in lock-step
     with a block-structured, frame-vectorised Cholesky solve, the loop run by
-    :func:`optimistix.root_find`. The fastest method.
+    :func:`optimistix.root_find`. With ``newton_below > 0``, once a frame's step is below it,
+    its steps take the Lagrangian's curvature (markers, rotations and the joint constraints'
+    constant Hessians, with the last multipliers) and converge quadratically. The fastest method.
 
     Attributes:
         step_tol: a frame stops when its last step moved no segment by more than this
@@ -38,6 +41,13 @@ class RigidSQP(eqx.Module):
         max_steps: iterations.
         max_step: the longest step: a segment rotates by at most this (rad) and moves by
             at most this (m) per iteration.
+        newton_below: a frame whose last step was shorter than this (rad, m) takes Newton's
+            step (0, the default: Gauss-Newton only; ``inf``: Newton's from the first step,
+            as the default :attr:`Solver.fallback` does; a model whose joints do not join its
+            segments into a tree always takes Gauss-Newton's). A Newton step that fails is
+            followed by a Gauss-Newton one. On a CPU a Newton step costs two to three
+            Gauss-Newton ones (the curvature, and the system eliminated segment by segment),
+            and every frame of a call takes it: worth it where Gauss-Newton converges slowly.
         chunk_frames: longer trials are solved this many frames at a time (the fastest
             size on a CPU; None: all at once).
     """
@@ -45,6 +55,7 @@ class RigidSQP(eqx.Module):
     step_tol: float = eqx.field(static=True, default=1e-7)
     max_steps: int = eqx.field(static=True, default=30)
     max_step: float = eqx.field(static=True, default=0.05)
+    newton_below: float = eqx.field(static=True, default=0.0)
     chunk_frames: int | None = eqx.field(static=True, default=1024)
 
 
@@ -131,7 +142,12 @@ class Solver(eqx.Module):
     Attributes:
         method: the method run on every frame (default :class:`RigidSQP`).
         fallback: methods that re-solve, in turn, the frames that the previous ones did not
-            converge on (default KKT-Newton, then the augmented Lagrangian; ``()``: none).
+            converge on (``()``: none). The default: the rigid SQP with Newton's steps from the
+            first (``newton_below=inf``), then KKT-Newton, then the augmented Lagrangian. The
+            frames the main method leaves are those where Gauss-Newton converges slowly (large
+            multipliers: the constraints' curvature it leaves out); Newton's steps from a
+            converged neighbour take them in a few steps, all at once (Codamotion's trial with
+            PSS: 234 frames in 20-36 ms, where KKT-Newton, one frame at a time, took 271 ms).
             Outside ``jax.jit`` each is a program of its own, compiled and run only when some
             frame reaches it, and starts each frame from the solution of the nearest converged
             frame of its trial (again, in rounds, as nearer frames converge).
@@ -162,7 +178,11 @@ class Solver(eqx.Module):
     """
 
     method: RigidSQP | KKTNewton | AugmentedLagrangian = RigidSQP()
-    fallback: tuple[KKTNewton | AugmentedLagrangian, ...] = (KKTNewton(), AugmentedLagrangian())
+    fallback: tuple[RigidSQP | KKTNewton | AugmentedLagrangian, ...] = (
+        RigidSQP(max_steps=20, max_step=0.1, newton_below=float("inf")),
+        KKTNewton(),
+        AugmentedLagrangian(),
+    )
     constraint_tol: float = eqx.field(static=True, default=1e-10)
     staged: str = eqx.field(static=True, default="auto")
     spherical_start: RigidSQP = RigidSQP(step_tol=1e-4, max_steps=5)
@@ -179,9 +199,9 @@ class Solver(eqx.Module):
                 f"Solver.method must be gj.RigidSQP(), gj.KKTNewton() or gj.AugmentedLagrangian(), got {self.method!r}"
             )
         for f in self.fallback:
-            if not isinstance(f, (KKTNewton, AugmentedLagrangian)):
+            if not isinstance(f, (RigidSQP, KKTNewton, AugmentedLagrangian)):
                 raise InputError(
-                    f"Solver.fallback holds per-frame methods (gj.KKTNewton(), gj.AugmentedLagrangian()), got {f!r}"
+                    f"Solver.fallback holds methods (gj.RigidSQP(), gj.KKTNewton(), gj.AugmentedLagrangian()), got {f!r}"
                 )
         if not isinstance(self.spherical_start, RigidSQP):
             raise InputError(f"Solver.spherical_start must be a gj.RigidSQP(), got {self.spherical_start!r}")

@@ -57,13 +57,21 @@ from ._programs import (
     staged_solve,
 )
 from ._results import _SOLUTION_ARRAYS, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
-from ._settings import Solver
+from ._settings import RigidSQP, Solver
 from ._trial_frames import nearest_converged, with_unsolved_frames
 
-__all__ = ["solve", "warm_up", "frame_sharding", "FALLBACK_CHUNK"]
+__all__ = ["solve", "warm_up", "frame_sharding", "FALLBACK_CHUNK", "FALLBACK_SQP_CHUNK", "fallback_chunk"]
 
-#: Frames per call of a fallback method (the frames that need one, padded to a multiple of it).
+#: Frames per call of a per-frame fallback method (the frames that need one, padded to a multiple of it).
 FALLBACK_CHUNK = 16
+#: Frames per call of a fallback :class:`RigidSQP` (its frames step in lock-step, and a step
+#: costs nearly as much for 16 frames as for 64).
+FALLBACK_SQP_CHUNK = 64
+
+
+def fallback_chunk(method) -> int:
+    """Frames per call of the fallback program of ``method``."""
+    return FALLBACK_SQP_CHUNK if isinstance(method, RigidSQP) else FALLBACK_CHUNK
 
 
 def frame_sharding(devices=None) -> NamedSharding:
@@ -205,11 +213,14 @@ def _fallback_round(model, solver: Solver, sol: Solution, markers, q_init, need,
 
 def _fallback_chunks(model, settings: Solver, markers, q_start, compilation: str = "tiered") -> Solution:
     """One fallback program (``settings``) on ``markers [k, M, 3]`` from ``q_start [k, S, 12]``,
-    :data:`FALLBACK_CHUNK` frames per call (the last call padded by repeating the first frame),
+    :func:`fallback_chunk` frames per call (the last call padded by repeating the first frame),
     compiled as ``compilation`` says (:attr:`Solver.compilation`): the ``k`` frames' solution,
     numpy arrays (writable).
 
-    A tiered solve compiles these programs optimised at once. Their frames are few and cost
+    A fallback :class:`RigidSQP` is tiered as the main program (its quick build first: a cold
+    ``gojax solve`` of Plug-in Gait sample 04, both limbs, PPS, 70 frames re-solved, took 14.0 s
+    with it against 18.9 s with the optimised build, and 16.4 s with KKT-Newton as the first
+    fallback). A tiered solve compiles the per-frame methods' programs optimised at once. Their frames are few and cost
     milliseconds each, so their quick builds save little: measured on 2026-12-18 (main programs
     quick in both), a cold ``gojax solve`` of Plug-in Gait sample 04 (both limbs, PPS, 63 frames
     re-solved) took 28.4-28.7 s with quick fallback programs and 28.5-28.6 s with optimised ones,
@@ -217,20 +228,24 @@ def _fallback_chunks(model, settings: Solver, markers, q_start, compilation: str
     Codamotion's trial (one limb, PSS, 234 frames re-solved) 10.8 s against 11.2 s, each later one
     2.16 s against 1.10 s."""
     k = markers.shape[0]
-    pad = np.concatenate([np.arange(k), np.zeros(-k % FALLBACK_CHUNK, int)])
-    label = program_label(model.joint_models, settings, FALLBACK_CHUNK, True)
-    quick = compilation == "quick"  # a tiered solve takes the optimised build (see above)
+    chunk = fallback_chunk(settings.method)
+    pad = np.concatenate([np.arange(k), np.zeros(-k % chunk, int)])
+    label = program_label(model.joint_models, settings, chunk, True)
+    if isinstance(settings.method, RigidSQP):  # tiered as the main program: its quick build compiles faster
+        quick = _quick(compilation, label, k)
+    else:  # a tiered solve takes the optimised build (see above)
+        quick = compilation == "quick"
     parts = [
         _solve_chunk(
             model,
             settings,
-            markers[pad[a : a + FALLBACK_CHUNK]],
-            q_start[pad[a : a + FALLBACK_CHUNK]],
+            markers[pad[a : a + chunk]],
+            q_start[pad[a : a + chunk]],
             None,
             label,
             quick,
         )
-        for a in range(0, pad.size, FALLBACK_CHUNK)
+        for a in range(0, pad.size, chunk)
     ]
     return jax.tree_util.tree_map(lambda x: np.array(x[:k]), _join(parts, True))
 
@@ -385,7 +400,7 @@ def warm_up(model: Model, solver: Solver | None = None, *, fallback: bool = True
     if fallback:
         for k, (method, settings) in enumerate(zip(solver.fallback, _fallback_settings(solver, model))):
             name = f"fallback {type(method).__name__}"
-            chunks[name if name not in chunks else f"{name} ({k + 1})"] = (settings, FALLBACK_CHUNK)
+            chunks[name if name not in chunks else f"{name} ({k + 1})"] = (settings, fallback_chunk(method))
     seconds = {}
     quick = solver.compilation == "quick"
     for name, (settings, frames) in chunks.items():

@@ -34,7 +34,11 @@ Gauss-Newton SQP drops the curvature of the constraints weighted by their multip
 so it converges linearly near the solution (a factor of about 50-100 per step on gait
 data) instead of quadratically; six or seven steps reach ``|Phi| ~ 1e-15`` and steps
 below 1e-8. It converges to the same point as Newton on the KKT conditions
-(``tests/test_sqp.py`` checks this to 1e-9 on every joint model).
+(``tests/test_sqp.py`` checks this to 1e-9 on every joint model). Where the multipliers are
+large, the rate is poor (0.7-0.8 per step on Codamotion's trial with PSS): with
+:attr:`~gojax.RigidSQP.newton_below`, the steps take the neglected curvature
+(:mod:`gojax.solver._tree_kkt`) and converge quadratically; the default fallback re-solves the
+frames left over so.
 
 The loop is optimistix's: :class:`_LockStepSQP` is an :class:`optimistix.AbstractRootFinder`
 whose state is every frame's progress and whose step is the one above, so
@@ -62,16 +66,12 @@ from jaxtyping import Array, Float
 from ..geometry import _frames as frames
 from ..geometry import _natural as natural
 from ..model._model import Model, _frame_markers
-from ._joint_jacobians import group_jacobians, joint_groups, joint_residuals, natural_jacobian
+from ._cholesky import schur_pattern, spd_solve
+from ._joint_jacobians import group_jacobians, joint_groups, joint_residuals, natural_jacobian, to_motion
 from ._moments import MarkerMoments, marker_moments
+from ._tree_kkt import AUGMENTATION, augment, lagrangian_curvature, segment_tree, tree_kkt_solve
 
 __all__ = ["solve_sqp", "project_to_rigid", "full_multipliers", "marker_gradient_hessian", "constraint_violation"]
-
-#: Largest number of joint equations for which the Schur system is factored by the
-#: unrolled (frame-vectorised) sparse Cholesky (both legs with PPS: 26); above it LAPACK's
-#: batched solve is used.
-UNROLLED_CHOLESKY_MAX = 32
-
 
 # --------------------------------------------------------------------------- small vector algebra
 
@@ -119,87 +119,6 @@ def _inverse_sym3(A):
     return adj / det[..., None, None]
 
 
-def elimination_order(pattern: np.ndarray) -> np.ndarray:
-    """A fill-reducing order of the unknowns of a symmetric system with the structure
-    ``pattern`` (``[n, n]`` bool, True where an entry may be nonzero): the reverse of a
-    maximum cardinality search (Tarjan & Yannakakis 1984; ties by index). When the
-    structure is chordal, as that of joint equations coupled through the segments they
-    share is (every segment's equations form a clique, and the segments a tree), the order
-    eliminates without fill; otherwise it is a heuristic."""
-    n = pattern.shape[0]
-    adj = [set(np.flatnonzero(pattern[i])) - {i} for i in range(n)]
-    weight = np.zeros(n, int)
-    visited: list[int] = []
-    left = set(range(n))
-    while left:
-        i = max(left, key=lambda k: (weight[k], -k))
-        visited.append(i)
-        left.remove(i)
-        for k in adj[i] & left:
-            weight[k] += 1
-    return np.asarray(visited[::-1], dtype=int)
-
-
-def schur_pattern(groups) -> np.ndarray:
-    """The structure of the Schur system ``J H^-1 J^T`` (``[n, n]`` bool) of joint-equation
-    groups given as ``(segments, number of equations)``, in group order: two groups' equations
-    are coupled where they share a segment (``H`` is block-diagonal per segment)."""
-    return np.block([[np.full((na, nb), bool(set(sa) & set(sb))) for sb, nb in groups] for sa, na in groups])
-
-
-def _spd_solve(
-    A: Float[Array, "*b n n"], b: Float[Array, "*b n"], pattern: np.ndarray | None = None
-) -> Float[Array, "*b n"]:
-    """Solve SPD systems batched over leading axes. Small systems use a Cholesky unrolled
-    over the matrix entries, so that every operation runs across all frames at once (LAPACK's
-    batched solve loops over frames one small matrix at a time, about 3x slower here).
-    With ``pattern`` (``[n, n]`` bool, the entries that may be nonzero), the unknowns are
-    eliminated in :func:`elimination_order` and the entries of the factor that stay zero
-    are skipped (fewer operations to compile and to run). A matrix that is not positive
-    definite gives NaN (reported as a non-finite frame)."""
-    n = A.shape[-1]
-    if n == 0:
-        return b
-    if n > UNROLLED_CHOLESKY_MAX:
-        return jnp.linalg.solve(A, b[..., None])[..., 0]
-    if pattern is None:
-        pattern = np.ones((n, n), bool)
-    pattern = np.asarray(pattern, bool) | np.eye(n, dtype=bool)
-    p = elimination_order(pattern)
-    nz = pattern[np.ix_(p, p)]
-    L = [[None] * n for _ in range(n)]  # L[i][j] of the permuted system; None: zero
-    for j in range(n):
-        s = A[..., p[j], p[j]]
-        for k in range(j):
-            if L[j][k] is not None:
-                s = s - L[j][k] ** 2
-        d = jnp.sqrt(jnp.where(s > 0, s, jnp.nan))
-        L[j][j] = d
-        for i in range(j + 1, n):
-            terms = [k for k in range(j) if L[i][k] is not None and L[j][k] is not None]
-            if not nz[i, j] and not terms:
-                continue
-            s = A[..., p[i], p[j]]
-            for k in terms:
-                s = s - L[i][k] * L[j][k]
-            L[i][j] = s / d
-    y = []
-    for i in range(n):
-        s = b[..., p[i]]
-        for k in range(i):
-            if L[i][k] is not None:
-                s = s - L[i][k] * y[k]
-        y.append(s / L[i][i])
-    x = [None] * n
-    for i in reversed(range(n)):
-        s = y[i]
-        for k in range(i + 1, n):
-            if L[k][i] is not None:
-                s = s - L[k][i] * x[k]
-        x[i] = s / L[i][i]
-    return jnp.stack([x[i] for i in np.argsort(p)], axis=-1)
-
-
 # --------------------------------------------------------------------------- joint constraints in motion coordinates
 
 
@@ -223,10 +142,15 @@ def marker_gradient_hessian(q: Float[Array, "F S 12"], mom: MarkerMoments):
     return jnp.concatenate([g_w, g_d], -1), inertia, W, c
 
 
-def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05, groups=None):
-    """One Gauss-Newton SQP step for every frame: returns the moved ``q``, the step
-    ``xi [F, S, 6]``, the joint residuals before the step (group order) and the joint
-    multipliers (model order).
+def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05, groups=None, lam=None, curved=None):
+    """One SQP step for every frame: returns the moved ``q``, the step ``xi [F, S, 6]`` and
+    the joint multipliers (model order). Gauss-Newton; with ``lam`` (the joint multipliers of
+    the previous step, model order) and ``curved`` (``[F]`` bool), Newton's step on the frames
+    ``curved``: the Lagrangian's curvature added to the Hessian
+    (:func:`~gojax.solver._tree_kkt.lagrangian_curvature`), which couples the segments of a
+    joint, and the KKT system solved by eliminating the segments from the leaves of the tree
+    the joints make (:func:`~gojax.solver._tree_kkt.tree_kkt_solve`; a model whose joints make
+    no tree takes Gauss-Newton's step). Gauss-Newton's step solves the Schur complement below.
 
     The Schur complement ``J H^-1 J^T`` is assembled block by block, each block summing
     over the segments two groups of equations share, so that no product runs over the
@@ -246,11 +170,18 @@ def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05, groups=No
         wi = Winv[:, idx].reshape((F,) + (1,) * extra + (len(segs), 1))
         return jnp.concatenate([jnp.sum(Ii * x[..., None, :3], -1), x[..., 3:] * wi], -1)
 
+    groups = joint_groups(model) if groups is None else groups
+    tree = segment_tree([gr.segments for gr in groups], S) if groups and curved is not None else None
+    if tree is not None:
+        xi, lam_groups = _tree_step(q, mom, groups, tree, g, inertia, W, c, lam, curved)
+        xi = _shorten(xi, max_step)
+        rows = np.concatenate([gr.rows for gr in groups])
+        return _move(q, xi, c), xi, jnp.concatenate(lam_groups, axis=1)[:, np.argsort(rows)]
     Hg = h_inv(g, range(S))  # [F, S, 6]
     groups = group_jacobians(model, q, c, groups)
     if not groups:
         xi = -Hg
-        return _move(q, xi, c), xi, jnp.zeros((F, 0), q.dtype), jnp.zeros((F, 0), q.dtype)
+        return _move(q, xi, c), xi, jnp.zeros((F, 0), q.dtype)
     HJ = [h_inv(J, segs) for _, J, segs, _ in groups]  # [F, k, t, 6] each
     rhs = jnp.concatenate(
         [phi - sum(jnp.sum(J[:, :, j] * Hg[:, None, s], -1) for j, s in enumerate(segs)) for phi, J, segs, _ in groups],
@@ -269,18 +200,42 @@ def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05, groups=No
                 row.append(jnp.zeros((F, pa.shape[1], pb.shape[1]), q.dtype))
         block_rows.append(jnp.concatenate(row, axis=2))
     pattern = schur_pattern([(segs, p.shape[1]) for p, _, segs, _ in groups])
-    lam = _spd_solve(jnp.concatenate(block_rows, axis=1), rhs, pattern)  # group order
+    lam = spd_solve(jnp.concatenate(block_rows, axis=1), rhs, pattern)  # group order
     offsets = np.cumsum([0] + [p.shape[1] for p, _, _, _ in groups])
     corr = [jnp.zeros((F, 6), q.dtype) for _ in range(S)]
     for k, (_, _J, segs, _) in enumerate(groups):
         lk = lam[:, offsets[k] : offsets[k + 1]]
         for j, s in enumerate(segs):
             corr[s] = corr[s] + jnp.sum(HJ[k][:, :, j] * lk[..., None], axis=1)
-    xi = -(Hg + jnp.stack(corr, axis=1))
-    xi = xi * jnp.minimum(1.0, max_step / jnp.maximum(jnp.max(jnp.abs(xi), axis=(-1, -2), keepdims=True), 1e-300))
+    xi = _shorten(-(Hg + jnp.stack(corr, axis=1)), max_step)
     inverse = np.argsort(np.concatenate([rows for _, _, _, rows in groups]))
-    phi = jnp.concatenate([p for p, _, _, _ in groups], axis=1)
-    return _move(q, xi, c), xi, phi, lam[:, inverse]
+    return _move(q, xi, c), xi, lam[:, inverse]
+
+
+def _shorten(xi, max_step: float):
+    """``xi`` scaled, per frame, so that no segment rotates or moves by more than ``max_step``."""
+    return xi * jnp.minimum(1.0, max_step / jnp.maximum(jnp.max(jnp.abs(xi), axis=(-1, -2), keepdims=True), 1e-300))
+
+
+def _tree_step(q, mom, groups, tree, g, inertia, W, c, lam, curved):
+    """The step ``xi`` and the groups' multipliers of a model whose joints join its segments
+    into a tree (:func:`_step`)."""
+    F, S = q.shape[:2]
+    natural_parts = [natural_jacobian(gr, q) for gr in groups]
+    jacobians = [
+        to_motion(G, q[:, list(gr.segments)], c[:, list(gr.segments)]) for gr, (_, G) in zip(groups, natural_parts)
+    ]
+    H = jnp.zeros((F, S, 6, 6), q.dtype).at[..., :3, :3].set(inertia)
+    H = H.at[..., 3:, 3:].set(W[..., None, None] * jnp.eye(3, dtype=q.dtype))
+    cross = {}
+    if curved is not None:
+        multipliers = [lam[:, np.asarray(gr.rows)] for gr in groups]
+        own, cross = lagrangian_curvature(q, c, mom, groups, [G for _, G in natural_parts], multipliers, curved)
+        H = H + own
+        scale = jnp.max(jnp.abs(own), axis=(1, 2, 3)) + jnp.max(W, axis=1)
+        H, cross, g = augment(H, cross, g, jacobians, [p for p, _ in natural_parts], [gr.segments for gr in groups],
+                              AUGMENTATION * scale * curved.astype(q.dtype))  # fmt: skip
+    return tree_kkt_solve(H, cross, g, jacobians, [p for p, _ in natural_parts], [gr.segments for gr in groups], tree)
 
 
 def constraint_violation(model: Model, q: Float[Array, "F S 12"], groups=None) -> Float[Array, " F"]:
@@ -329,7 +284,7 @@ def full_multipliers(model: Model, q, lam_joint, markers, weights, groups=None) 
         q, model.length, model.alpha, model.beta, model.gamma
     )  # [F, S, 6, 12]
     A = jnp.einsum("fsaj,fsbj->fsab", Kr, Kr)
-    lam_r = _spd_solve(A, -jnp.einsum("fsaj,fsj->fsa", Kr, gamma))
+    lam_r = spd_solve(A, -jnp.einsum("fsaj,fsj->fsa", Kr, gamma))
     return jnp.concatenate([lam_r.reshape(F, 6 * S), lam_joint], axis=-1)
 
 
@@ -352,6 +307,7 @@ def _lock_step_sqp() -> type:
         n_joint: int = eqx.field(static=True)
         max_step: float = eqx.field(static=True)
         step_tol: float = eqx.field(static=True)
+        newton_below: float = eqx.field(static=True, default=0.0)
         rtol: float = eqx.field(static=True, default=0.0)
         atol: float = eqx.field(static=True, default=0.0)
         norm: Callable = eqx.field(static=True, default=optx.max_norm)
@@ -363,22 +319,30 @@ def _lock_step_sqp() -> type:
                 jnp.zeros(F, bool),
                 jnp.zeros(F, bool),
                 jnp.zeros(F, jnp.int32),
+                jnp.full(F, jnp.inf, y.dtype),
             )
 
         def step(self, fn, y, args, options, state, tags):
             model, mom, groups = args
-            lam, done, nonfinite, steps = state
-            q_new, xi, _, lam_new = _step(model, y, mom, self.max_step, groups)
+            lam, done, nonfinite, steps, last = state
+            curved = last < self.newton_below if self.newton_below > 0 else None
+            q_new, xi, lam_new = _step(model, y, mom, self.max_step, groups, lam, curved)
             finite = jnp.all(jnp.isfinite(q_new), axis=(-1, -2)) & jnp.all(jnp.isfinite(lam_new), axis=-1)
             # a frame is done once its step is negligible, or once it fails. The step closes
             # the linearised joints exactly, so the residual left is of the order of the step
-            # squared (1e-14 for a 1e-7 step); it is checked after the loop.
-            small = jnp.max(jnp.abs(xi), axis=(-1, -2)) <= self.step_tol
+            # squared (1e-14 for a 1e-7 step); it is checked after the loop. A Newton step that
+            # fails (a curvature that is not positive definite) is not a failure: the frame's
+            # next step is Gauss-Newton's.
+            size = jnp.max(jnp.abs(xi), axis=(-1, -2))
             active = ~done
             update = active & finite
+            retry = active & ~finite & (curved if curved is not None else False)
+            failed = active & ~finite & ~retry
             q = jnp.where(update[:, None, None], q_new, y)
             lam = jnp.where(update[:, None], lam_new, lam)
-            state = (lam, done | small | ~finite, nonfinite | (active & ~finite), steps + active.astype(steps.dtype))
+            last = jnp.where(update, size, jnp.where(retry, jnp.inf, last))
+            done = done | (update & (size <= self.step_tol)) | failed
+            state = (lam, done, nonfinite | failed, steps + active.astype(steps.dtype), last)
             return q, state, None
 
         def terminate(self, fn, y, args, options, state, tags):
@@ -401,6 +365,7 @@ def solve_sqp(
     max_steps: int,
     chunk_frames: int | None = None,
     max_step: float = 0.05,
+    newton_below: float = 0.0,
     moments: MarkerMoments | None = None,
     multipliers: bool = True,
 ):
@@ -439,6 +404,7 @@ def solve_sqp(
                 step_tol=step_tol,
                 max_steps=max_steps,
                 max_step=max_step,
+                newton_below=newton_below,
                 moments=mom,
                 multipliers=multipliers,
             )
@@ -458,7 +424,7 @@ def solve_sqp(
 
     sol = optx.root_find(
         lambda y, args: y,  # the loop's state is q; the step below is the method (see _LockStepSQP)
-        _lock_step_sqp()(n_joint=n_joint, max_step=max_step, step_tol=step_tol),
+        _lock_step_sqp()(n_joint=n_joint, max_step=max_step, step_tol=step_tol, newton_below=newton_below),
         q,
         args=(model, mom, groups),
         max_steps=max_steps,
@@ -466,7 +432,7 @@ def solve_sqp(
         adjoint=optx.ImplicitAdjoint(),
     )
     q = sol.value
-    lam, done, nonfinite, steps = sol.state
+    lam, done, nonfinite, steps, _ = sol.state
     ok = done & ~nonfinite & (constraint_violation(model, q, groups) <= constraint_tol)
     code = jnp.where(ok, SUCCESS, jnp.where(nonfinite, NONFINITE, NOT_CONVERGED))
     if multipliers:
