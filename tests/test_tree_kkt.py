@@ -83,20 +83,24 @@ def test_lagrangian_curvature_is_the_lagrangians_second_derivative(joints):
     form), less the Gauss-Newton Hessian ``diag(I_c, W I)``."""
     gj.configure(x64=True)
     model = gj.synthetic.subject_model(joints, "right")
-    _, trial, _ = gj.synthetic.walking_trial(joints="PPS", n_frames=3, noise_mm=2, sta_mm=10, seed=1)
+    _, trial, truth = gj.synthetic.walking_trial(joints="SSS", n_frames=3, noise_mm=2, sta_mm=10, seed=1)
     markers = jnp.asarray(gj.solver.as_marker_array(trial, model), float)
-    sol = gj.solve(model, markers)
-    q = jnp.asarray(sol.q) + 1e-3 * jax.random.normal(jax.random.PRNGKey(0), sol.q.shape)  # off the solution
+    q = jnp.asarray(truth.q) + 1e-3 * jax.random.normal(jax.random.PRNGKey(0), truth.q.shape)  # any rigid pose
     q = _sqp.project_to_rigid(model, q)
     weights = jnp.broadcast_to(model.marker_weights, markers.shape[:2])
     mom = marker_moments(model, markers, weights)
     _, inertia, W, c = _sqp.marker_gradient_hessian(q, mom)
-    groups = joint_groups(model)
     lam = jax.random.normal(jax.random.PRNGKey(1), (q.shape[0], len(model.constraint_names) - 6 * model.n_segments))
-    own, cross = lagrangian_curvature(
-        q, c, mom, groups, [natural_jacobian(g, q)[1] for g in groups], [lam[:, np.asarray(g.rows)] for g in groups],
-        jnp.ones(q.shape[0], bool),
-    )  # fmt: skip
+
+    @jax.jit
+    def curvature(q, c, mom, lam):
+        groups = joint_groups(model)
+        return lagrangian_curvature(
+            q, c, mom, groups, [natural_jacobian(g, q)[1] for g in groups], [lam[:, np.asarray(g.rows)] for g in groups],
+            jnp.ones(q.shape[0], bool),
+        )  # fmt: skip
+
+    own, cross = curvature(q, c, mom, lam)
     plain = joint_groups(model, derivatives=False)
     S = model.n_segments
 
@@ -107,8 +111,9 @@ def test_lagrangian_curvature_is_the_lagrangians_second_derivative(joints):
         rows = np.concatenate([g.rows for g in plain])
         return f + jnp.sum(lf[rows] * phi)
 
+    hessian = jax.jit(jax.hessian(lagrangian))
     for fr in range(q.shape[0]):
-        ref = jax.hessian(lagrangian)(jnp.zeros(6 * S), q[fr], c[fr], markers[fr], lam[fr]).reshape(S, 6, S, 6)
+        ref = hessian(jnp.zeros(6 * S), q[fr], c[fr], markers[fr], lam[fr]).reshape(S, 6, S, 6)
         for s in range(S):
             gn = jnp.zeros((6, 6)).at[:3, :3].set(inertia[fr, s]).at[3:, 3:].set(W[fr, s] * jnp.eye(3))
             np.testing.assert_allclose(own[fr, s] + gn, ref[s, :, s, :], rtol=1e-8, atol=1e-10)
@@ -154,17 +159,20 @@ def test_augmenting_an_indefinite_hessian_keeps_the_kkt_solution():
     )
 
 
-def test_the_newton_fallback_finds_the_kkt_newton_solution():
-    """Frames the main method leaves (here: cut to 3 steps) are solved by the default fallback,
-    the rigid SQP with Newton's steps, to the point KKT-Newton (the fallback before it) finds."""
+def test_the_newton_fallback_finds_the_solution_the_main_method_reaches_in_more_steps():
+    """Frames the main method leaves (here: cut to 3 steps, a PPS model on gait that a spherical
+    model generated: large multipliers) are solved by the default fallback, the rigid SQP with
+    Newton's steps from the nearest converged frame, to the point the main method reaches with 200
+    steps. (KKT-Newton, the first fallback before, lands two of these frames on another solution,
+    2.5 times the marker residual.)"""
     gj.configure(x64=True)
     model = gj.synthetic.subject_model("PPS", "right")
-    _, trial, _ = gj.synthetic.walking_trial(joints="PPS", n_frames=40, noise_mm=2, sta_mm=10, seed=2)
-    short = gj.RigidSQP(max_steps=3)
-    newton = gj.solve(model, trial, solver=gj.Solver(method=short))
-    kkt = gj.solve(model, trial, solver=gj.Solver(method=short, fallback=(gj.KKTNewton(), gj.AugmentedLagrangian())))
+    _, trial, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=40, noise_mm=2, sta_mm=10, seed=2)
     assert isinstance(gj.Solver().fallback[0], gj.RigidSQP) and gj.Solver().fallback[0].newton_below == np.inf
+    newton = gj.solve(model, trial, solver=gj.Solver(method=gj.RigidSQP(max_steps=3)))
+    reference = gj.solve(model, trial, solver=gj.Solver(method=gj.RigidSQP(max_steps=200), fallback=()))
     assert newton.timing.fallback_frames > 10
-    assert np.asarray(newton.converged).all() and np.asarray(kkt.converged).all()
-    np.testing.assert_allclose(np.asarray(newton.q), np.asarray(kkt.q), atol=1e-9)
+    assert np.asarray(newton.converged).all() and np.asarray(reference.converged).all()
+    # the main method stops within about its step tolerance (1e-7) of the solution
+    np.testing.assert_allclose(np.asarray(newton.q), np.asarray(reference.q), atol=1e-6)
     assert np.max(np.asarray(newton.constraint_residual)) <= 1e-10
