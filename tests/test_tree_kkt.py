@@ -59,21 +59,30 @@ def test_tree_kkt_solve_gives_the_dense_solution(edges, S, selfs):
     segs = [s for s, _ in groups]
     tree = segment_tree(segs, S)
     xi, lam = tree_kkt_solve(jnp.asarray(own), cross, jnp.asarray(g), [jnp.asarray(j) for j in jac], phi, segs, tree)
-    # the dense KKT system [H J^T; J 0] [xi; lam] = [-g; -phi]
-    n = sum(k for _, k in groups)
+    _assert_dense_solution(xi, lam, H, _dense_jacobian(groups, jac, S), g, phi, 1e-9)
+
+
+def _dense_jacobian(groups, jac, S):
+    """The groups' Jacobians as one ``[F, n, 6 S]`` matrix, groups in order."""
+    F, n = jac[0].shape[0], sum(k for _, k in groups)
     J = np.zeros((F, n, 6 * S))
     row = 0
     for (ss, k), jk in zip(groups, jac):
         for t, s in enumerate(ss):
             J[:, row : row + k, 6 * s : 6 * s + 6] = jk[:, :, t]
         row += k
+    return J
+
+
+def _assert_dense_solution(xi, lam, H, J, g, phi, rtol):
+    """``xi`` and ``lam`` solve ``[H J^T; J 0] [xi; lam] = [-g; -phi]`` (numpy's dense solve)."""
+    F, n, N = J.shape
     K = np.block([[H, np.swapaxes(J, 1, 2)], [J, np.zeros((F, n, n))]])
     rhs = np.concatenate([-g.reshape(F, -1), -np.concatenate(phi, axis=1)], axis=1)
     ref = np.linalg.solve(K, rhs[..., None])[..., 0]
-    np.testing.assert_allclose(np.asarray(xi).reshape(F, -1), ref[:, : 6 * S], rtol=1e-9, atol=1e-11)
-    np.testing.assert_allclose(
-        np.concatenate([np.asarray(x) for x in lam], axis=1), ref[:, 6 * S :], rtol=1e-9, atol=1e-11
-    )
+    np.testing.assert_allclose(np.asarray(xi).reshape(F, -1), ref[:, :N], rtol=rtol, atol=rtol * 1e-2)
+    lam = np.concatenate([np.asarray(x) for x in lam], axis=1)
+    np.testing.assert_allclose(lam, ref[:, N:], rtol=rtol, atol=rtol * 1e-2)
 
 
 @pytest.mark.parametrize("joints", ["PPS", "UHS"])
@@ -130,11 +139,7 @@ def test_augmenting_an_indefinite_hessian_keeps_the_kkt_solution():
     rng = np.random.default_rng(5)
     F, S, edges = 4, 4, [(0, 1), (1, 2), (2, 3)]
     H, groups, jac, phi, g = _random_tree_system(rng, F, edges, S, [5, 5, 5])
-    n = 15
-    J = np.zeros((F, n, 6 * S))
-    for r, ((a, b), _) in enumerate(groups):
-        J[:, 5 * r : 5 * r + 5, 6 * a : 6 * a + 6] = jac[r][:, :, 0]
-        J[:, 5 * r : 5 * r + 5, 6 * b : 6 * b + 6] = jac[r][:, :, 1]
+    J = _dense_jacobian(groups, jac, S)
     # make H indefinite in the range of J^T: subtract a multiple of J^T J (reduced Hessian unchanged)
     H = H - 3.0 * np.einsum("fki,fkj->fij", J, J) / np.max(np.abs(J)) ** 2 * np.max(np.abs(H))
     assert (np.linalg.eigvalsh(H)[:, 0] < 0).all()
@@ -150,13 +155,7 @@ def test_augmenting_an_indefinite_hessian_keeps_the_kkt_solution():
     rho = jnp.full(F, AUGMENTATION * float(np.max(np.abs(H))))
     own_a, cross_a, g_a = augment(own, cross, jnp.asarray(g), jj, phi, segs, rho)
     xi, lam = tree_kkt_solve(own_a, cross_a, g_a, jj, phi, segs, tree)
-    K = np.block([[H, np.swapaxes(J, 1, 2)], [J, np.zeros((F, n, n))]])
-    rhs = np.concatenate([-g.reshape(F, -1), -np.concatenate(phi, axis=1)], axis=1)
-    ref = np.linalg.solve(K, rhs[..., None])[..., 0]
-    np.testing.assert_allclose(np.asarray(xi).reshape(F, -1), ref[:, : 6 * S], rtol=1e-7, atol=1e-9)
-    np.testing.assert_allclose(
-        np.concatenate([np.asarray(x) for x in lam], axis=1), ref[:, 6 * S :], rtol=1e-7, atol=1e-9
-    )
+    _assert_dense_solution(xi, lam, H, J, g, phi, 1e-7)
 
 
 def test_the_newton_fallback_finds_the_solution_the_main_method_reaches_in_more_steps():
