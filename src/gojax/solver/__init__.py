@@ -4,7 +4,8 @@
 strategy fields, the fallback methods, the staged start of parallel mechanisms, padding);
 a :class:`Solution` holds per-frame results and result codes (:data:`RESULT_NAMES`).
 Below it: marker moments, the marker-based initial guess, the rigid-segment SQP (its loop
-carried by :func:`optimistix.root_find`) and its joint Jacobians, the optimistix
+carried by :func:`optimistix.root_find`), its joint Jacobians and its Newton steps (the
+Lagrangian's curvature and the KKT system of the skeleton's tree), the optimistix
 KKT-Newton and augmented-Lagrangian methods, the one
 implicit-differentiation rule, the one padding rule, and the caches of compiled programs
 (JAX's persistent compilation cache and gojax's program cache; :func:`warm_up` fills them) and

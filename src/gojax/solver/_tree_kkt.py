@@ -25,6 +25,9 @@ tree (a limb: pelvis, thigh, shank, foot). :func:`tree_kkt_solve` eliminates eac
 the joint to its parent, from the leaves to the root (each a 6 x 6 and a few-equation positive
 definite solve, :func:`~gojax.solver._cholesky.spd_solve`, every frame at once), then
 substitutes back: no fill, and the same answer as a dense solve (``tests/test_tree_kkt.py``).
+Where large multipliers make ``H + C`` indefinite (the Lagrangian's Hessian need be positive
+only on the constraints' null space), :func:`augment` adds ``J^T R J`` to it and ``J^T R Phi``
+to the gradient, which leaves the KKT solution as it is and makes the blocks positive definite.
 """
 
 from __future__ import annotations
