@@ -220,8 +220,8 @@ def _fallback_chunks(model, settings: Solver, markers, q_start, compilation: str
     A fallback :class:`RigidSQP` is tiered as the main program (its quick build first: a cold
     ``gojax solve`` of Plug-in Gait sample 04, both limbs, PPS, 70 frames re-solved, took 14.0 s
     with it against 18.9 s with the optimised build, and 16.4 s with KKT-Newton as the first
-    fallback). A tiered solve compiles the per-frame methods' programs optimised at once. Their frames are few and cost
-    milliseconds each, so their quick builds save little: measured on 2026-12-18 (main programs
+    fallback). A tiered solve compiles the per-frame methods' programs optimised at once. Their
+    frames are few and cost milliseconds each, so their quick builds save little: measured on 2026-12-18 (main programs
     quick in both), a cold ``gojax solve`` of Plug-in Gait sample 04 (both limbs, PPS, 63 frames
     re-solved) took 28.4-28.7 s with quick fallback programs and 28.5-28.6 s with optimised ones,
     and each later command 2.2-2.6 s more with the quick ones; the first ``gj.solve`` of
