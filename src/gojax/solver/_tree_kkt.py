@@ -187,9 +187,9 @@ def augment(H, cross: dict, g, jacobians, residuals, group_segments, rho: Float[
         r = rho[:, None] / jnp.where(norm2 > 0, norm2, 1.0)
         for i, si in enumerate(segs):
             Ji = J[:, :, i]
-            g = g.at[:, si].add(jnp.sum((r * phi)[..., None] * Ji, axis=1))
+            g = g.at[:, si].add(_weighted_sum(r * phi, Ji))
             for j, sj in enumerate(segs):
-                block = jnp.einsum("fk,fka,fkb->fab", r, Ji, J[:, :, j])
+                block = _weighted_sum(r, Ji[..., :, None] * J[:, :, j][..., None, :])
                 if si == sj:
                     H = H.at[:, si].add(block)
                 else:
