@@ -162,7 +162,8 @@ def lagrangian_curvature(
 
 def _weighted_sum(weights: Float[Array, "F k"], x: Float[Array, "F k ..."]) -> Float[Array, "F ..."]:
     """``sum_k weights[:, k] x[:, k]``, term by term: a few elementwise products, which XLA's
-    CPU backend fuses, where a matrix product with so short a contraction runs slowly."""
+    CPU backend fuses, where a matrix product with so short a contraction (the few equations of
+    a joint) runs slowly (a ``[256, 2] x [2, 576]`` product took about 1 ms)."""
     extra = (1,) * (x.ndim - 2)
     return sum(weights[:, k].reshape((-1,) + extra) * x[:, k] for k in range(x.shape[1]))
 
@@ -242,8 +243,8 @@ def tree_kkt_solve(
             continue
         T = Jp - (jnp.einsum("fki,fij->fkj", Js, AC) if n_c else 0.0)
         Y = spd_solve(S_, jnp.concatenate([r[..., None], T], -1), columns=True)
-        Hs[p] = Hs[p] + jnp.einsum("fki,fkj->fij", T, Y[..., 1:])
-        gs[p] = gs[p] + jnp.einsum("fki,fk->fi", T, Y[..., 0])
+        Hs[p] = Hs[p] + _weighted_sum(jnp.ones_like(phi), T[..., :, None] * Y[..., None, 1:])  # T^T Y
+        gs[p] = gs[p] + _weighted_sum(Y[..., 0], T)
         if n_c:
             Cps = cross[(p, s)]
             Hs[p] = Hs[p] - jnp.einsum("fij,fjk->fik", Cps, AC)
@@ -253,7 +254,7 @@ def tree_kkt_solve(
     for s, p, gids in reversed(tree):
         Ag, AC, AJ, y0, Y1 = kept[s]
         lam_s = y0 if p < 0 else y0 + jnp.einsum("fkj,fj->fk", Y1, xi[p])
-        x = Ag + jnp.einsum("fik,fk->fi", AJ, lam_s)
+        x = Ag + _weighted_sum(lam_s, jnp.swapaxes(AJ, 1, 2))
         if p >= 0 and AC.shape[-1]:
             x = x + jnp.einsum("fij,fj->fi", AC, xi[p])
         xi[s] = -x
