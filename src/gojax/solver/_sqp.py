@@ -219,23 +219,21 @@ def _shorten(xi, max_step: float):
 
 def _tree_step(q, mom, groups, tree, g, inertia, W, c, lam, curved):
     """The step ``xi`` and the groups' multipliers of a model whose joints join its segments
-    into a tree (:func:`_step`)."""
+    into a tree (:func:`_step`): Newton's on the frames ``curved``, Gauss-Newton's on the others."""
     F, S = q.shape[:2]
     natural_parts = [natural_jacobian(gr, q) for gr in groups]
-    jacobians = [
-        to_motion(G, q[:, list(gr.segments)], c[:, list(gr.segments)]) for gr, (_, G) in zip(groups, natural_parts)
-    ]
+    residuals = [phi for phi, _ in natural_parts]
+    segments = [gr.segments for gr in groups]
+    jacobians = [to_motion(G, q[:, list(segs)], c[:, list(segs)]) for segs, (_, G) in zip(segments, natural_parts)]
     H = jnp.zeros((F, S, 6, 6), q.dtype).at[..., :3, :3].set(inertia)
     H = H.at[..., 3:, 3:].set(W[..., None, None] * jnp.eye(3, dtype=q.dtype))
-    cross = {}
-    if curved is not None:
-        multipliers = [lam[:, np.asarray(gr.rows)] for gr in groups]
-        own, cross = lagrangian_curvature(q, c, mom, groups, [G for _, G in natural_parts], multipliers, curved)
-        H = H + own
-        scale = jnp.max(jnp.abs(own), axis=(1, 2, 3)) + jnp.max(W, axis=1)
-        H, cross, g = augment(H, cross, g, jacobians, [p for p, _ in natural_parts], [gr.segments for gr in groups],
-                              AUGMENTATION * scale * curved.astype(q.dtype))  # fmt: skip
-    return tree_kkt_solve(H, cross, g, jacobians, [p for p, _ in natural_parts], [gr.segments for gr in groups], tree)
+    multipliers = [lam[:, np.asarray(gr.rows)] for gr in groups]
+    own, cross = lagrangian_curvature(q, c, mom, groups, [G for _, G in natural_parts], multipliers, curved)
+    scale = jnp.max(jnp.abs(own), axis=(1, 2, 3)) + jnp.max(W, axis=1)
+    H, cross, g = augment(
+        H + own, cross, g, jacobians, residuals, segments, AUGMENTATION * scale * curved.astype(q.dtype)
+    )
+    return tree_kkt_solve(H, cross, g, jacobians, residuals, segments, tree)
 
 
 def constraint_violation(model: Model, q: Float[Array, "F S 12"], groups=None) -> Float[Array, " F"]:

@@ -243,7 +243,7 @@ def tree_kkt_solve(
             continue
         T = Jp - (jnp.einsum("fki,fij->fkj", Js, AC) if n_c else 0.0)
         Y = spd_solve(S_, jnp.concatenate([r[..., None], T], -1), columns=True)
-        Hs[p] = Hs[p] + _weighted_sum(jnp.ones_like(phi), T[..., :, None] * Y[..., None, 1:])  # T^T Y
+        Hs[p] = Hs[p] + sum(T[:, k, :, None] * Y[:, k, None, 1:] for k in range(T.shape[1]))  # T^T Y
         gs[p] = gs[p] + _weighted_sum(Y[..., 0], T)
         if n_c:
             Cps = cross[(p, s)]
