@@ -22,7 +22,9 @@ N_FRAMES = 6  # frames of the synthetic trial; the module's pose set holds twice
 
 
 def _floats(lo, hi):
-    return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
+    # no subnormals (|x| < 2.2e-308): XLA's CPU kernels may flush them to zero (`x * 1.0` of 2.2e-313 gives 0), so a
+    # drawn 1e-313 would compare JAX's 0 with numpy's 1e-313; no measurement in metres is that small
+    return st.floats(lo, hi, allow_nan=False, allow_infinity=False, allow_subnormal=False)
 
 
 def _vectors(lo, hi):
