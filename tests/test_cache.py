@@ -2,6 +2,7 @@
 (gojax.solver.release_compiled_if_needed), the program cache and its warm-up (``gojax warmup``)."""
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -391,3 +392,59 @@ def test_a_stored_program_is_marked_by_whether_it_calls_lapack(tmp_path, monkeyp
         exported, lapack = _cache._load(entry)
         assert lapack is calls
         assert ("stablehlo.custom_call @lapack_" in exported.mlir_module()) is calls
+
+
+def test_program_keys_are_the_digest_of_their_parts_found_again_by_the_parts(monkeypatch):
+    """A program's key is worked out once per distinct parts and found again by them (compared
+    as jit compares static arguments): equal parts built anew give the digest itself, and any
+    part that determines the program (a setting, a static leaf's type, an input's shape or dtype,
+    the XLA flags, the float64 switch) gives another key."""
+    import equinox as eqx
+
+    from gojax import _program_keys as K
+
+    class Settings(eqx.Module):
+        steps: int = eqx.field(static=True)
+        tol: float = eqx.field(static=True)
+
+    def key(settings, leaf=2, shape=(4, 3), dtype=np.float64):
+        static = (settings, leaf)
+        leaves, treedef = jax.tree_util.tree_flatten((jax.ShapeDtypeStruct(shape, dtype), np.zeros(2)))
+        return K.program_key("solve", static, treedef, leaves)
+
+    K._KEYS.clear()
+    first = key(Settings(30, 1e-7))
+    assert len(K._KEYS) == 1
+    assert key(Settings(30, 1e-7)) == first and len(K._KEYS) == 1  # found by its parts: equal, built anew
+    leaves, treedef = jax.tree_util.tree_flatten((jax.ShapeDtypeStruct((4, 3), np.float64), np.zeros(2)))
+    flags = os.environ.get("XLA_FLAGS", "")
+    fresh = K._digest("solve", flags, bool(jax.config.jax_enable_x64), (Settings(30, 1e-7), 2), treedef, leaves)
+    assert first == fresh  # the memo holds the digest of the parts
+    others = [
+        key(Settings(31, 1e-7)),
+        key(Settings(30, 1e-6)),
+        key(Settings(30, 1e-7), leaf=2.0),  # 2 == 2.0, but another type
+        key(Settings(30, 1e-7), shape=(5, 3)),
+        key(Settings(30, 1e-7), dtype=np.float32),
+    ]
+    monkeypatch.setenv("XLA_FLAGS", flags + " --xla_cpu_enable_fast_min_max=false")
+    others.append(key(Settings(30, 1e-7)))
+    assert len({first, *others}) == len(others) + 1
+
+
+def test_a_staged_solve_takes_its_programs_in_memory_without_a_thread(monkeypatch):
+    """Once the two programs of a staged model are in memory, a solve takes them at once: no
+    thread is started to prepare them, and the solution is the same."""
+    from gojax.solver import _programs
+
+    model, trial, _ = gj.synthetic.walking_trial(joints="PPS", n_frames=12, noise_mm=1.0, sta_mm=3.0, seed=4)
+    solver = gj.Solver(compilation="optimised")
+    first = gj.solve(model, trial, solver=solver)
+
+    def no_thread(*args, **kwargs):
+        raise AssertionError("a thread was started for programs already in memory")
+
+    monkeypatch.setattr(_programs.threading, "Thread", no_thread)
+    again = gj.solve(model, trial, solver=solver)
+    np.testing.assert_array_equal(np.asarray(again.q), np.asarray(first.q))
+    assert again.timing.compile_seconds == 0.0

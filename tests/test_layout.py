@@ -12,6 +12,7 @@ ROOT = Path(__file__).resolve().parents[1] / "src" / "gojax"
 LAYERS = [
     "_errors",
     "_tiers",
+    "_program_keys",
     "_cache",
     "_config",
     "_drawing",

@@ -33,8 +33,6 @@ Both compile the same exported program.
 
 from __future__ import annotations
 
-import functools
-import hashlib
 import json
 import os
 import sys
@@ -49,6 +47,7 @@ import jax
 import numpy as np
 
 from . import _tiers
+from ._program_keys import program_key
 from ._tiers import QUICK_OPTIONS, TIER_FRAMES, TIERS_INDEX
 
 __all__ = [
@@ -140,17 +139,6 @@ def release_compiled_if_needed(fraction: float = 0.5) -> bool:
 # --------------------------------------------------------------------------- the program cache
 
 
-@functools.cache
-def _source_digest() -> str:
-    """SHA-256 of gojax's own source files: a program traced from other code is never reused."""
-    h = hashlib.sha256()
-    root = Path(__file__).resolve().parent
-    for f in sorted(root.rglob("*.py")):
-        h.update(str(f.relative_to(root)).encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
-
-
 def program_folder() -> Path | None:
     """The folder of serialised programs: ``gojax-programs`` inside JAX's persistent cache
     folder, or None when that cache is off (programs are then kept in memory only)."""
@@ -158,35 +146,6 @@ def program_folder() -> Path | None:
     if not base or "://" in str(base):
         return None
     return Path(base) / "gojax-programs"
-
-
-@functools.cache
-def _installation() -> str:
-    """What a process cannot change once JAX runs: gojax's source, the JAX and jaxlib
-    versions, the backend and its device (read once: the package metadata is files)."""
-    from importlib.metadata import version
-
-    return "\0".join(
-        [_source_digest(), jax.__version__, version("jaxlib"), jax.default_backend(), str(jax.devices()[0].device_kind)]
-    )
-
-
-def _program_key(name: str, static, treedef, leaves) -> str:
-    h = hashlib.sha256()
-    parts = [
-        name,
-        _installation(),
-        os.environ.get("XLA_FLAGS", ""),
-        str(bool(jax.config.jax_enable_x64)),
-        str(jax.tree_util.tree_structure(static)),
-        repr(jax.tree_util.tree_leaves(static)),
-        str(treedef),
-        repr([(tuple(x.shape), str(x.dtype), bool(getattr(x, "weak_type", False))) for x in leaves]),
-    ]
-    for p in parts:
-        h.update(p.encode())
-        h.update(b"\0")
-    return h.hexdigest()
 
 
 #: The first byte of a stored program: whether it calls LAPACK (the fallback methods' factorisations).
@@ -349,9 +308,22 @@ def prepare_program(
     return _program_of(name, fn, static, dynamic, label, quick, then)[0]
 
 
+def ready_program(name: str, static, dynamic, *, label: str | None = None, quick: bool = False) -> Callable | None:
+    """The program that :func:`prepare_program` with these arguments would return, if it is
+    ready in this process's memory; else None (nothing is loaded, traced or waited for). Lets a
+    caller that would prepare programs on threads skip the threads when they are all ready."""
+    leaves, treedef = jax.tree_util.tree_flatten(dynamic)
+    key = program_key(name, static, treedef, leaves)
+    quick = quick and not _tiers.optimised_ready(key, key in _PROGRAMS, program_folder())
+    program = _PROGRAMS.get(key + _tiers.QUICK_SLOT if quick else key)
+    if program is not None and not quick and label is not None:
+        _tiers.LABELS_OPTIMISED.add(label)
+    return program
+
+
 def _program_of(name, fn, static, dynamic, label, quick, then=None):
     leaves, treedef = jax.tree_util.tree_flatten(dynamic)
-    key = _program_key(name, static, treedef, leaves)
+    key = program_key(name, static, treedef, leaves)
     quick = quick and not _tiers.optimised_ready(key, key in _PROGRAMS, program_folder())
     slot = key + _tiers.QUICK_SLOT if quick else key
     t0 = time.perf_counter()

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._cache import PROGRAM_LOAD_EVENT, prepare_program, run_program, use_quick
+from .._cache import PROGRAM_LOAD_EVENT, prepare_program, ready_program, run_program, use_quick
 from ..model._model import Model
 from ._core import solve_arrays, start_arrays
 from ._results import _SOLUTION_ARRAYS, Solution
@@ -83,8 +83,26 @@ def program_label(joint_models: dict, solver: Solver, frames: int, started: bool
     ``solver`` without its fallbacks), its frames, whether it takes a ``q_init``, and its
     stage ("solve"; "start": the spherical first stage of a staged model, :func:`staged_solve`)."""
     limbs = ",".join(f"{side}:{joint_models[side]}" for side in sorted(joint_models))
-    digest = hashlib.sha256(repr(solver).encode()).hexdigest()[:12]
-    return f"{stage} {limbs} {frames} frames{' q_init' if started else ''} {digest}"
+    return f"{stage} {limbs} {frames} frames{' q_init' if started else ''} {_digest(solver)}"
+
+
+_DIGESTS: dict = {}  # settings -> digest (few distinct settings per process)
+
+
+def _digest(solver: Solver) -> str:
+    """12 hex digits of the SHA-256 of ``repr(solver)``, worked out once per distinct settings
+    (compared as :func:`jax.jit` compares static arguments, by ``==`` and ``hash``: the same
+    program). Equinox's ``repr`` takes a fifth of a millisecond; a call of :func:`gojax.solve`
+    asks for two labels."""
+    try:
+        digest = _DIGESTS.get(solver)
+    except TypeError:  # unhashable settings
+        return hashlib.sha256(repr(solver).encode()).hexdigest()[:12]
+    if digest is None:
+        if len(_DIGESTS) >= 1024:
+            _DIGESTS.clear()
+        digest = _DIGESTS[solver] = hashlib.sha256(repr(solver).encode()).hexdigest()[:12]
+    return digest
 
 
 def main_program_labels(joint_models: Sequence[dict], solver: Solver | None = None) -> list[str]:
@@ -145,10 +163,9 @@ def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, co
     program's settings, :func:`_main_settings`), as two programs: the spherical first stage
     (:func:`gojax.solver.start_arrays`, labelled "start") and :func:`solve_arrays` from its
     results (``q_init`` and ``frame_ok``, ``staged="never"``). The same solution as :func:`solve_arrays` of
-    ``main`` without ``q_init`` (``tests/test_solver.py``). The second program is traced or
-    loaded first; while XLA compiles it, a second thread makes the first one ready (tracing
-    it, then compiling it beside the other). The time until both are ready counts as the
-    solve's compilation (:attr:`Timing.compile_seconds`). Returns the chunks' solutions."""
+    ``main`` without ``q_init`` (``tests/test_solver.py``). Programs already in memory are
+    taken at once; otherwise both are made ready side by side (:func:`_prepare_two`, on two
+    threads). Returns the chunks' solutions."""
     from_start = _from_start(main)
     label_start = program_label(model.joint_models, main, chunk, stage="start")
     label = program_label(model.joint_models, from_start, chunk, True)
@@ -158,8 +175,30 @@ def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, co
     m_aval = jax.ShapeDtypeStruct((chunk,) + markers.shape[1:], markers.dtype)
     q_aval = jax.ShapeDtypeStruct((chunk, model.n_segments, 12), np.float64)
     ok_aval = jax.ShapeDtypeStruct((chunk,), np.bool_)
-    failed, worked, ready = [], [], {}
+    start_args = ("start", (static, main), (arrays, m_aval), label_start, quick_start)
+    solve_args = ("from-start", (static, from_start), (arrays, m_aval, q_aval, ok_aval), label, quick)
+    first, solve = (ready_program(n, s, d, label=lb, quick=qk) for n, s, d, lb, qk in (start_args, solve_args))
+    if first is None or solve is None:  # not both in memory: prepared side by side
+        first, solve = _prepare_two(start_args, solve_args)
+    model_leaves = jax.tree_util.tree_leaves(arrays)  # the programs' inputs: these, then the chunk's
+    parts = []
+    for a in range(0, frames, chunk):  # both programs ready: called without their look-up
+        m = markers[a : a + chunk]
+        start = first(*model_leaves, m)
+        out = solve(*model_leaves, m, *start)
+        parts.append(Solution(**dict(zip(_SOLUTION_ARRAYS, out))))
+    return parts
 
+
+def _prepare_two(start_args: tuple, solve_args: tuple) -> tuple:
+    """The two programs of :func:`staged_solve` (each ``(name, static, dynamic, label, quick)``
+    of :func:`gojax.solver.prepare_program`), made ready side by side: the second is traced or
+    loaded first; while XLA compiles it, a second thread makes the first one ready (tracing it,
+    then compiling it beside the other). The time until both are ready counts as the solve's
+    compilation (:attr:`Timing.compile_seconds`)."""
+    (name_start, static_start, dynamic_start, label_start, quick_start) = start_args
+    (name, static, dynamic, label, quick) = solve_args
+    failed, worked, ready = [], [], {}
     x64 = bool(jax.config.jax_enable_x64)  # this thread's: gojax's float64 guard sets it per thread
 
     def prepare_start():
@@ -167,7 +206,7 @@ def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, co
             _compile_clock.seconds = 0.0  # this thread's own
             with jax.enable_x64(x64):
                 ready["start"] = prepare_program(
-                    "start", _start_program, (static, main), (arrays, m_aval), label=label_start, quick=quick_start
+                    name_start, _start_program, static_start, dynamic_start, label=label_start, quick=quick_start
                 )
             worked.append(_compile_clock.seconds > 0.0)
         except BaseException as e:  # noqa: BLE001 - raised again in the caller's thread
@@ -176,30 +215,13 @@ def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, co
     worker = threading.Thread(target=prepare_start, name="gojax spherical start")
     before, t0 = getattr(_compile_clock, "seconds", 0.0), time.perf_counter()
     try:
-        solve = prepare_program(
-            "from-start",
-            _from_start_program,
-            (static, from_start),
-            (arrays, m_aval, q_aval, ok_aval),
-            label=label,
-            quick=quick,
-            then=worker.start,
-        )
+        solve = prepare_program(name, _from_start_program, static, dynamic, label=label, quick=quick, then=worker.start)
     finally:
         if worker.ident is None:  # the preparation failed before it started the other thread
             worker.start()
         worker.join()
     if failed:
         raise failed[0]
-    if (
-        worked[0] or getattr(_compile_clock, "seconds", 0.0) > before
-    ):  # a program loaded or compiled: both, side by side
+    if worked[0] or getattr(_compile_clock, "seconds", 0.0) > before:  # a program loaded or compiled
         _compile_clock.seconds = before + time.perf_counter() - t0
-    model_leaves = jax.tree_util.tree_leaves(arrays)  # the programs' inputs: these, then the chunk's
-    parts = []
-    for a in range(0, frames, chunk):  # both programs ready: called without their look-up
-        m = markers[a : a + chunk]
-        start = ready["start"](*model_leaves, m)
-        out = solve(*model_leaves, m, *start)
-        parts.append(Solution(**dict(zip(_SOLUTION_ARRAYS, out))))
-    return parts
+    return ready["start"], solve

@@ -1,0 +1,89 @@
+"""The key of a program in gojax's program cache (:func:`gojax._cache.run_program`): a SHA-256
+of what determines the program (gojax's source, the JAX and jaxlib versions, the backend, the
+XLA flags, the float64 setting, the structure and static settings of the model and solver, the
+shapes and dtypes of its inputs).
+
+The digest is worked out from the text of those parts (a few hundred microseconds for a model's
+structure), once per distinct set of them in a process: later calls find it by the parts
+themselves, compared as :func:`jax.jit` compares its static arguments (their pytree structures
+and leaves by ``==`` and ``hash``, the leaves' types too), which is the same program.
+``gj.solve`` looks up one or two programs per call; on a short trial that was a tenth of the
+host's part of the call.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+from pathlib import Path
+
+import jax
+
+__all__ = ["program_key"]
+
+_KEYS: dict = {}  # (the parts, compared as jit compares static arguments) -> digest
+_MAX_KEYS = 4096  # distinct programs one process asks for: far fewer than this in practice
+
+
+@functools.cache
+def source_digest() -> str:
+    """SHA-256 of gojax's own source files: a program traced from other code is never reused."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+@functools.cache
+def installation() -> str:
+    """What a process cannot change once JAX runs: gojax's source, the JAX and jaxlib
+    versions, the backend and its device (read once: the package metadata is files)."""
+    from importlib.metadata import version
+
+    return "\0".join(
+        [source_digest(), jax.__version__, version("jaxlib"), jax.default_backend(), str(jax.devices()[0].device_kind)]
+    )
+
+
+def _avals(leaves) -> list:
+    return [(tuple(x.shape), str(x.dtype), bool(getattr(x, "weak_type", False))) for x in leaves]
+
+
+def _digest(name: str, flags: str, x64: bool, static, treedef, leaves) -> str:
+    h = hashlib.sha256()
+    parts = [
+        name,
+        installation(),
+        flags,
+        str(x64),
+        str(jax.tree_util.tree_structure(static)),
+        repr(jax.tree_util.tree_leaves(static)),
+        str(treedef),
+        repr(_avals(leaves)),
+    ]
+    for p in parts:
+        h.update(p.encode())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def program_key(name: str, static, treedef, leaves) -> str:
+    """The program cache's key of the program ``name`` of ``static`` (everything that is not an
+    array) on inputs ``leaves`` (arrays or :class:`jax.ShapeDtypeStruct`) of pytree ``treedef``."""
+    flags, x64 = os.environ.get("XLA_FLAGS", ""), bool(jax.config.jax_enable_x64)
+    static_leaves, static_def = jax.tree_util.tree_flatten(static)
+    try:
+        parts = (name, flags, x64, static_def, tuple((type(x), x) for x in static_leaves), treedef)
+        parts += tuple((x.shape, x.dtype, getattr(x, "weak_type", False)) for x in leaves)
+        key = _KEYS.get(parts)
+    except TypeError:  # an unhashable static leaf: the digest every time
+        return _digest(name, flags, x64, static, treedef, leaves)
+    if key is None:
+        key = _digest(name, flags, x64, static, treedef, leaves)
+        if len(_KEYS) >= _MAX_KEYS:
+            _KEYS.clear()
+        _KEYS[parts] = key
+    return key
