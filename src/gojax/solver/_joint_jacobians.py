@@ -193,12 +193,14 @@ def natural_jacobian(g: _JointGroup, q: Float[Array, "F S 12"]):
     x = q[:, np.asarray(g.segments)].reshape(F, -1)
     if g.H0 is not None:
         # Phi(x) = Phi(0) + J0 x + x^T H0 x / 2 exactly; with G = J0 + H0 x that is
-        # Phi(0) + (J0 x + G x) / 2 (rounding ~1e-16 |x|^2, far below the tolerances)
+        # Phi(0) + (J0 + G) x / 2 (rounding ~1e-16 |x|^2, far below the tolerances); the
+        # products over x's 24-36 coordinates as elementwise sums, which XLA fuses (a dot of a
+        # few rows is a kernel of its own, and the solver's iterations cost per kernel)
         G = g.J0 + jnp.einsum("kab,fb->fka", g.H0, x)
-        phi = g.phi0 + 0.5 * (x @ g.J0.T + jnp.einsum("fka,fa->fk", G, x))
+        phi = g.phi0 + 0.5 * jnp.sum((g.J0 + G) * x[:, None, :], axis=-1)
     elif g.J0 is not None:  # linear: Phi(x) = Phi(0) + J0 x
         G = jnp.broadcast_to(g.J0, (F,) + g.J0.shape)
-        phi = g.phi0 + x @ g.J0.T
+        phi = g.phi0 + jnp.sum(g.J0 * x[:, None, :], axis=-1)
     else:
         fixed = jax.lax.stop_gradient(q)
         phi = jax.vmap(g.residuals)(x, fixed)

@@ -192,10 +192,9 @@ def _step(model: Model, q, mom: MarkerMoments, max_step: float = 0.05, groups=No
         row = []
         for b, (pb, _Jb, sb, _) in enumerate(groups):
             shared = [s for s in sa if s in sb]
-            if shared:
-                row.append(
-                    sum(jnp.einsum("fai,fbi->fab", Ja[:, :, sa.index(s)], HJ[b][:, :, sb.index(s)]) for s in shared)
-                )
+            if shared:  # elementwise products summed (XLA fuses them; a 2x6 by 6x2 dot is a kernel of its own)
+                ia, ib = [sa.index(s) for s in shared], [sb.index(s) for s in shared]
+                row.append(jnp.sum(Ja[:, :, None, ia] * HJ[b][:, None, :, ib], axis=(-2, -1)))
             else:
                 row.append(jnp.zeros((F, pa.shape[1], pb.shape[1]), q.dtype))
         block_rows.append(jnp.concatenate(row, axis=2))
