@@ -426,7 +426,10 @@ def test_program_keys_are_the_digest_of_their_parts_found_again_by_the_parts(mon
         key(Settings(30, 1e-7), leaf=2.0),  # 2 == 2.0, but another type
         key(Settings(30, 1e-7), shape=(5, 3)),
         key(Settings(30, 1e-7), dtype=np.float32),
+        key(Settings(30, 1e-7), dtype=np.int32),
     ]
+    with jax.enable_x64(not jax.config.jax_enable_x64):
+        others.append(key(Settings(30, 1e-7), dtype=np.int32))  # an input JAX keeps as int32 either way
     monkeypatch.setenv("XLA_FLAGS", flags + " --xla_cpu_enable_fast_min_max=false")
     others.append(key(Settings(30, 1e-7)))
     assert len({first, *others}) == len(others) + 1

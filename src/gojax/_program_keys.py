@@ -7,8 +7,8 @@ The digest is worked out from the text of those parts (a few hundred microsecond
 structure), once per distinct set of them in a process: later calls find it by the parts
 themselves, compared as :func:`jax.jit` compares its static arguments (their pytree structures
 and leaves by ``==`` and ``hash``, the leaves' types too), which is the same program.
-``gj.solve`` looks up one or two programs per call; on a short trial that was a tenth of the
-host's part of the call.
+``gj.solve`` looks up one or two programs per call: worked out each time, the two keys of a staged
+model took about 1 of the 3.7 ms of host time in a call on subject01 (PPS, 151 frames).
 """
 
 from __future__ import annotations
