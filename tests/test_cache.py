@@ -440,8 +440,9 @@ def test_a_staged_solve_takes_its_programs_in_memory_without_a_thread(monkeypatc
     thread is started to prepare them, and the solution is the same."""
     from gojax.solver import _programs
 
-    model, trial, _ = gj.synthetic.walking_trial(joints="PPS", n_frames=12, noise_mm=1.0, sta_mm=3.0, seed=4)
-    solver = gj.Solver(compilation="optimised")
+    _, trial, _ = gj.synthetic.walking_trial(joints="SSS", n_frames=12, noise_mm=1.0, sta_mm=3.0, seed=4)
+    model = gj.synthetic.subject_model("PPS")  # the same markers; a PPS truth takes longer to make
+    solver = gj.Solver(compilation="quick")  # the quick programs: the same look-up, less to compile
     first = gj.solve(model, trial, solver=solver)
 
     def no_thread(*args, **kwargs):
