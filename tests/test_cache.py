@@ -412,14 +412,15 @@ def test_program_keys_are_the_digest_of_their_parts_found_again_by_the_parts(mon
         leaves, treedef = jax.tree_util.tree_flatten((jax.ShapeDtypeStruct(shape, dtype), np.zeros(2)))
         return K.program_key("solve", static, treedef, leaves)
 
-    K._KEYS.clear()
+    K._known_digest.cache_clear()
     first = key(Settings(30, 1e-7))
-    assert len(K._KEYS) == 1
-    assert key(Settings(30, 1e-7)) == first and len(K._KEYS) == 1  # found by its parts: equal, built anew
-    leaves, treedef = jax.tree_util.tree_flatten((jax.ShapeDtypeStruct((4, 3), np.float64), np.zeros(2)))
+    assert K._known_digest.cache_info().currsize == 1
+    assert key(Settings(30, 1e-7)) == first  # found by its parts: equal, built anew
+    assert K._known_digest.cache_info().hits == 1 and K._known_digest.cache_info().currsize == 1
+    with monkeypatch.context() as without_memo:  # the digest worked out again
+        without_memo.setattr(K, "_known_digest", K._digest)
+        assert key(Settings(30, 1e-7)) == first  # the memo holds the digest of the parts
     flags = os.environ.get("XLA_FLAGS", "")
-    fresh = K._digest("solve", flags, bool(jax.config.jax_enable_x64), (Settings(30, 1e-7), 2), treedef, leaves)
-    assert first == fresh  # the memo holds the digest of the parts
     others = [
         key(Settings(31, 1e-7)),
         key(Settings(30, 1e-6)),

@@ -312,20 +312,25 @@ def ready_program(name: str, static, dynamic, *, label: str | None = None, quick
     """The program that :func:`prepare_program` with these arguments would return, if it is
     ready in this process's memory; else None (nothing is loaded, traced or waited for). Lets a
     caller that would prepare programs on threads skip the threads when they are all ready."""
-    leaves, treedef = jax.tree_util.tree_flatten(dynamic)
-    key = program_key(name, static, treedef, leaves)
-    quick = quick and not _tiers.optimised_ready(key, key in _PROGRAMS, program_folder())
-    program = _PROGRAMS.get(key + _tiers.QUICK_SLOT if quick else key)
+    _, _, _, quick, slot = _slot(name, static, dynamic, quick)
+    program = _PROGRAMS.get(slot)
     if program is not None and not quick and label is not None:
         _tiers.LABELS_OPTIMISED.add(label)
     return program
 
 
-def _program_of(name, fn, static, dynamic, label, quick, then=None):
+def _slot(name, static, dynamic, quick):
+    """``(leaves, treedef, key, quick, slot)`` of a program: its inputs' leaves and structure, its
+    key, whether its quick build is taken (``quick`` asked and the optimised one not ready), and
+    the entry of :data:`_PROGRAMS` that holds it."""
     leaves, treedef = jax.tree_util.tree_flatten(dynamic)
     key = program_key(name, static, treedef, leaves)
     quick = quick and not _tiers.optimised_ready(key, key in _PROGRAMS, program_folder())
-    slot = key + _tiers.QUICK_SLOT if quick else key
+    return leaves, treedef, key, quick, key + _tiers.QUICK_SLOT if quick else key
+
+
+def _program_of(name, fn, static, dynamic, label, quick, then=None):
+    leaves, treedef, key, quick, slot = _slot(name, static, dynamic, quick)
     t0 = time.perf_counter()
     with _key_lock(slot):
         program = _PROGRAMS.get(slot)

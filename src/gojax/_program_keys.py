@@ -22,9 +22,6 @@ import jax
 
 __all__ = ["program_key"]
 
-_KEYS: dict = {}  # (the parts, compared as jit compares static arguments) -> digest
-_MAX_KEYS = 4096  # distinct programs one process asks for: far fewer than this in practice
-
 
 @functools.cache
 def source_digest() -> str:
@@ -48,42 +45,44 @@ def installation() -> str:
     )
 
 
-def _avals(leaves) -> list:
-    return [(tuple(x.shape), str(x.dtype), bool(getattr(x, "weak_type", False))) for x in leaves]
-
-
-def _digest(name: str, flags: str, x64: bool, static, treedef, leaves) -> str:
+def _digest(parts: tuple) -> str:
+    """SHA-256 of the text of ``parts`` (:func:`program_key`) and of :func:`installation`."""
+    name, flags, x64, static_def, static_leaves, treedef, avals = parts
     h = hashlib.sha256()
-    parts = [
+    text = [
         name,
         installation(),
         flags,
         str(x64),
-        str(jax.tree_util.tree_structure(static)),
-        repr(jax.tree_util.tree_leaves(static)),
+        str(static_def),
+        repr([x for _, x in static_leaves]),
         str(treedef),
-        repr(_avals(leaves)),
+        repr([(tuple(shape), str(dtype), bool(weak)) for shape, dtype, weak in avals]),
     ]
-    for p in parts:
+    for p in text:
         h.update(p.encode())
         h.update(b"\0")
     return h.hexdigest()
 
 
+#: :func:`_digest` kept per distinct parts (far more than the programs one process asks for)
+_known_digest = functools.lru_cache(maxsize=4096)(_digest)
+
+
 def program_key(name: str, static, treedef, leaves) -> str:
     """The program cache's key of the program ``name`` of ``static`` (everything that is not an
     array) on inputs ``leaves`` (arrays or :class:`jax.ShapeDtypeStruct`) of pytree ``treedef``."""
-    flags, x64 = os.environ.get("XLA_FLAGS", ""), bool(jax.config.jax_enable_x64)
     static_leaves, static_def = jax.tree_util.tree_flatten(static)
+    parts = (
+        name,
+        os.environ.get("XLA_FLAGS", ""),
+        bool(jax.config.jax_enable_x64),
+        static_def,
+        tuple((type(x), x) for x in static_leaves),  # typed: 2 and 2.0 are equal, not the same program
+        treedef,
+        tuple((x.shape, x.dtype, getattr(x, "weak_type", False)) for x in leaves),
+    )
     try:
-        parts = (name, flags, x64, static_def, tuple((type(x), x) for x in static_leaves), treedef)
-        parts += tuple((x.shape, x.dtype, getattr(x, "weak_type", False)) for x in leaves)
-        key = _KEYS.get(parts)
+        return _known_digest(parts)
     except TypeError:  # an unhashable static leaf: the digest every time
-        return _digest(name, flags, x64, static, treedef, leaves)
-    if key is None:
-        key = _digest(name, flags, x64, static, treedef, leaves)
-        if len(_KEYS) >= _MAX_KEYS:
-            _KEYS.clear()
-        _KEYS[parts] = key
-    return key
+        return _digest(parts)

@@ -13,6 +13,7 @@ stage's on the other core (a first ``gojax solve --model PPS``, both limbs, comp
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import threading
 import time
@@ -86,23 +87,22 @@ def program_label(joint_models: dict, solver: Solver, frames: int, started: bool
     return f"{stage} {limbs} {frames} frames{' q_init' if started else ''} {_digest(solver)}"
 
 
-_DIGESTS: dict = {}  # settings -> digest (few distinct settings per process)
+def _settings_digest(solver: Solver) -> str:
+    return hashlib.sha256(repr(solver).encode()).hexdigest()[:12]
+
+
+#: :func:`_settings_digest` kept per distinct settings (compared as :func:`jax.jit` compares static
+#: arguments, by ``==`` and ``hash``: the same program); equinox's ``repr`` takes a fifth of a
+#: millisecond, and a call of :func:`gojax.solve` asks for two labels
+_known_settings_digest = functools.lru_cache(maxsize=1024)(_settings_digest)
 
 
 def _digest(solver: Solver) -> str:
-    """12 hex digits of the SHA-256 of ``repr(solver)``, worked out once per distinct settings
-    (compared as :func:`jax.jit` compares static arguments, by ``==`` and ``hash``: the same
-    program). Equinox's ``repr`` takes a fifth of a millisecond; a call of :func:`gojax.solve`
-    asks for two labels."""
+    """12 hex digits of the SHA-256 of ``repr(solver)``."""
     try:
-        digest = _DIGESTS.get(solver)
+        return _known_settings_digest(solver)
     except TypeError:  # unhashable settings
-        return hashlib.sha256(repr(solver).encode()).hexdigest()[:12]
-    if digest is None:
-        if len(_DIGESTS) >= 1024:
-            _DIGESTS.clear()
-        digest = _DIGESTS[solver] = hashlib.sha256(repr(solver).encode()).hexdigest()[:12]
-    return digest
+        return _settings_digest(solver)
 
 
 def main_program_labels(joint_models: Sequence[dict], solver: Solver | None = None) -> list[str]:
