@@ -346,3 +346,44 @@ def test_groups_that_differ_in_their_segments_share_one_pass_with_the_same_deriv
             assert (getattr(a, k) is None) == (getattr(b, k) is None)
             if getattr(a, k) is not None:
                 assert np.array_equal(np.asarray(getattr(a, k)), np.asarray(getattr(b, k)))
+
+
+def test_blocks_of_frames_and_frames_not_solved():
+    """``solve_sqp`` in blocks (:attr:`gj.RigidSQP.chunk_frames`) gives every frame the solution
+    and the step count it has when all frames step together (a frame's iterations read no other
+    frame), on a trial that no block length divides; frames left out by ``active`` take no step,
+    come back as their start projected onto the rigid manifold with code 1, and leave the other
+    frames' solutions as they are."""
+    model, trial, _ = gj.synthetic.walking_trial(joints="USS", n_frames=45, noise_mm=2.0, sta_mm=10.0, seed=3)
+    m = jnp.asarray(trial.select(model.marker_labels))
+    w = jnp.broadcast_to(model.marker_weights, m.shape[:2])
+    q0, _ = initial_guess(model, m, w)
+
+    def solve(chunk, active=None):
+        run = eqx.filter_jit(
+            lambda q0, m, w, active: sqp.solve_sqp(
+                model, q0, m, w, constraint_tol=1e-10, step_tol=1e-7, max_steps=30, chunk_frames=chunk, active=active
+            )
+        )
+        return run(q0, m, w, active)
+
+    one_block = solve(None)
+    active = jnp.asarray(np.arange(45) % 5 != 2)
+    for chunk in (16, "auto"):  # 45 frames: 3 blocks of 16, 2 of 32 (on a CPU)
+        q, lam, code, steps = solve(chunk)
+        np.testing.assert_allclose(np.asarray(q), np.asarray(one_block[0]), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(lam), np.asarray(one_block[1]), rtol=1e-9, atol=1e-9)
+        np.testing.assert_array_equal(np.asarray(steps), np.asarray(one_block[3]))
+        np.testing.assert_array_equal(np.asarray(code), np.asarray(one_block[2]))
+        q, _, code, steps = solve(chunk, active)
+        a = np.asarray(active)
+        np.testing.assert_allclose(np.asarray(q)[a], np.asarray(one_block[0])[a], rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(np.asarray(steps)[a], np.asarray(one_block[3])[a])
+        np.testing.assert_array_equal(np.asarray(steps)[~a], 0)
+        np.testing.assert_array_equal(np.asarray(code)[~a], NOT_CONVERGED)
+        np.testing.assert_allclose(np.asarray(q)[~a], np.asarray(sqp.project_to_rigid(model, q0))[~a], atol=1e-14)
+    assert bool(np.all(np.asarray(one_block[2]) == SUCCESS)) and int(np.max(one_block[3])) >= 3
+    assert sqp.block_frames("auto") == (sqp.CPU_BLOCK_FRAMES if jax.default_backend() == "cpu" else None)
+    for bad in (0, -3, 2.5, "all", True):
+        with pytest.raises(gj.InputError, match="chunk_frames"):
+            gj.RigidSQP(chunk_frames=bad)

@@ -35,13 +35,15 @@ def is_staged(model: Model, solver: Solver) -> bool:
     return solver.staged == "always"
 
 
-def _spherical_start(model: Model, solver: Solver, q0, m, weights, moments):
+def _spherical_start(model: Model, solver: Solver, q0, m, weights, moments, frame_ok):
     """A few steps of ``model`` with spherical knee and ankle from ``q0``
-    (:attr:`Solver.spherical_start`): the start of the final solve (frames whose steps
-    failed keep ``q0``)."""
+    (:attr:`Solver.spherical_start`) on the frames ``frame_ok``: the start of the final solve
+    (frames whose steps failed keep ``q0``)."""
     lam0 = jnp.zeros((q0.shape[0], 0), q0.dtype)  # unused by the rigid SQP
     start = spherical_version(model)
-    q, _, code, _ = _run_method(start, solver, solver.spherical_start, q0, lam0, m, weights, moments, multipliers=False)
+    q, _, code, _ = _run_method(
+        start, solver, solver.spherical_start, q0, lam0, m, weights, moments, multipliers=False, active=frame_ok
+    )
     return jnp.where((code != NONFINITE)[:, None, None], q, q0)
 
 
@@ -62,9 +64,10 @@ def take_where(need, first, second):
     )
 
 
-def _run_method(model, solver: Solver, method, q0, lam0, m, weights, moments, multipliers: bool = True):
+def _run_method(model, solver: Solver, method, q0, lam0, m, weights, moments, multipliers: bool = True, active=None):
     """``(q, multipliers, code, steps)`` of ``method`` from ``q0``; the rigid SQP skips the
-    multipliers (zeros) with ``multipliers=False``."""
+    multipliers (zeros) with ``multipliers=False``, and iterates only on the frames ``active``
+    (None: all; the others, frames without markers or padding, are returned unsolved)."""
     if isinstance(method, RigidSQP):
         return solve_sqp(
             model,
@@ -79,6 +82,7 @@ def _run_method(model, solver: Solver, method, q0, lam0, m, weights, moments, mu
             newton_below=method.newton_below,
             moments=moments,
             multipliers=multipliers,
+            active=active,
         )
     return batched(model, method, solver.constraint_tol, q0, lam0, m, weights)
 
@@ -132,7 +136,7 @@ def start_arrays(model: Model, solver: Solver, markers: Float[Array, "F M 3"]):
     them side by side)."""
     model, markers = jax.lax.stop_gradient(model), jax.lax.stop_gradient(markers)
     _, m, weights, moments, q0, frame_ok, _ = _frames_to_solve(model, markers, None)
-    return _spherical_start(model, solver, q0, m, weights, moments), frame_ok
+    return _spherical_start(model, solver, q0, m, weights, moments, frame_ok), frame_ok
 
 
 @eqx.filter_jit
@@ -163,17 +167,19 @@ def solve_arrays(
     visible, m, weights, moments, q0, frame_ok, given = _frames_to_solve(model, markers, q_init, frame_ok)
     if is_staged(model, solver):
         if given is None:
-            q0 = _spherical_start(model, solver, q0, m, weights, moments)
+            q0 = _spherical_start(model, solver, q0, m, weights, moments, frame_ok)
         else:  # the frames with markers that q_init does not start, when there are any
             q0 = jax.lax.cond(
                 jnp.all(given | ~frame_ok),
                 lambda q: q,
-                lambda q: jnp.where(given[:, None, None], q, _spherical_start(model, solver, q, m, weights, moments)),
+                lambda q: jnp.where(
+                    given[:, None, None], q, _spherical_start(model, solver, q, m, weights, moments, frame_ok)
+                ),
                 q0,
             )
     lam0 = jnp.zeros((F, model.n_constraints), dtype=q0.dtype)
 
-    out = _run_method(model, solver, solver.method, q0, lam0, m, weights, moments)
+    out = _run_method(model, solver, solver.method, q0, lam0, m, weights, moments, active=frame_ok)
     fallback = jnp.zeros(F, dtype=bool)
     for method in solver.fallback:
         need = (out[2] != SUCCESS) & frame_ok

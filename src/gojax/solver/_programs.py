@@ -28,7 +28,7 @@ from .._cache import PROGRAM_LOAD_EVENT, prepare_program, ready_program, run_pro
 from ..model._model import Model
 from ._core import solve_arrays, start_arrays
 from ._results import _SOLUTION_ARRAYS, Solution
-from ._settings import Solver
+from ._settings import RigidSQP, Solver
 
 __all__ = ["program_label", "main_program_labels", "staged_solve"]
 
@@ -70,11 +70,29 @@ def _solve_chunk(
     process or, with the persistent cache on, in an earlier one), noted under ``label``
     (:func:`program_label`, made once by the caller for all its chunks); ``quick``: its quick
     program, unless the optimised one is ready (:func:`_quick`)."""
-    if sharding is not None:
+    if sharding is not None:  # frames split across devices: one block of frames (RigidSQP.chunk_frames)
+        solver = _one_block(solver)
         return solve_arrays(model, solver, jax.device_put(jnp.asarray(markers), sharding), q_init)
     arrays, static = eqx.partition(model, eqx.is_array)
     out = run_program("solve", _solve_program, (static, solver), (arrays, markers, q_init), label=label, quick=quick)
     return Solution(**dict(zip(_SOLUTION_ARRAYS, out)))
+
+
+def _one_block(solver: Solver) -> Solver:
+    """``solver`` with its rigid-SQP methods' "auto" blocks of frames made one block: a block
+    loop over frames sharded across devices would take every device's frames in turn."""
+
+    def one(method):
+        if isinstance(method, RigidSQP) and method.chunk_frames == "auto":
+            return dataclasses.replace(method, chunk_frames=None)
+        return method
+
+    return dataclasses.replace(
+        solver,
+        method=one(solver.method),
+        fallback=tuple(one(m) for m in solver.fallback),
+        spherical_start=one(solver.spherical_start),
+    )
 
 
 def program_label(joint_models: dict, solver: Solver, frames: int, started: bool = False, stage: str = "solve") -> str:

@@ -48,15 +48,25 @@ class RigidSQP(eqx.Module):
             followed by a Gauss-Newton one. On a CPU a Newton step costs two to three
             Gauss-Newton ones (the curvature, and the system eliminated segment by segment),
             and every frame of a call takes it: worth it where Gauss-Newton converges slowly.
-        chunk_frames: longer trials are solved this many frames at a time (the fastest
-            size on a CPU; None: all at once).
+        chunk_frames: frames are solved in blocks of this many (``lax.map``), each block
+            iterating until its own frames are done, so that a converged frame waits only for
+            the slowest frame of its block and padding frames cost nothing; None: all frames in
+            one block. "auto" (the default): 32 on a CPU (measured on the shared real trials:
+            10-40 % faster than one block of 256 frames on the short ones, the same on the
+            synthetic 1000 frames; 16 and 48 no faster), one block on other devices, whose
+            wide vector units want many frames at a time.
     """
 
     step_tol: float = eqx.field(static=True, default=1e-7)
     max_steps: int = eqx.field(static=True, default=30)
     max_step: float = eqx.field(static=True, default=0.05)
     newton_below: float = eqx.field(static=True, default=0.0)
-    chunk_frames: int | None = eqx.field(static=True, default=1024)
+    chunk_frames: int | str | None = eqx.field(static=True, default="auto")
+
+    def __check_init__(self):
+        c = self.chunk_frames
+        if not (c is None or c == "auto" or (isinstance(c, int) and not isinstance(c, bool) and c >= 1)):
+            raise InputError(f'RigidSQP.chunk_frames must be a positive number of frames, None or "auto", got {c!r}')
 
 
 class KKTNewton(eqx.Module):

@@ -61,7 +61,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, Bool, Float
 
 from ..geometry import _frames as frames
 from ..geometry import _natural as natural
@@ -298,7 +298,8 @@ def _lock_step_sqp() -> type:
         frame not yet done by :func:`_step`. The state is per frame: joint multipliers, done
         (last step <= ``step_tol``, or non-finite), non-finite, steps taken. The loop ends
         when every frame is done or after ``max_steps``. ``fn`` is unused (the problem is in
-        ``args = (model, moments, joint groups)``); derivatives of the solution come from
+        ``args = (model, moments, joint groups, frames to solve)``: a frame not to solve is done
+        from the start, and a block of such frames takes no step); derivatives of the solution come from
         :func:`gojax.solver.implicit_solution`, not from optimistix."""
 
         n_joint: int = eqx.field(static=True)
@@ -313,14 +314,14 @@ def _lock_step_sqp() -> type:
             F = y.shape[0]
             return (
                 jnp.zeros((F, self.n_joint), y.dtype),
-                jnp.zeros(F, bool),
+                ~args[3],
                 jnp.zeros(F, bool),
                 jnp.zeros(F, jnp.int32),
                 jnp.full(F, jnp.inf, y.dtype),
             )
 
         def step(self, fn, y, args, options, state, tags):
-            model, mom, groups = args
+            model, mom, groups, _ = args
             lam, done, nonfinite, steps, last = state
             curved = last < self.newton_below if self.newton_below > 0 else None
             q_new, xi, lam_new = _step(model, y, mom, self.max_step, groups, lam, curved)
@@ -351,6 +352,19 @@ def _lock_step_sqp() -> type:
     return _LockStepSQP
 
 
+#: :attr:`~gojax.RigidSQP.chunk_frames` "auto" on a CPU
+CPU_BLOCK_FRAMES = 32
+
+
+def block_frames(chunk_frames: int | str | None) -> int | None:
+    """The frames per block of :func:`solve_sqp` for :attr:`~gojax.RigidSQP.chunk_frames`:
+    "auto" is :data:`CPU_BLOCK_FRAMES` when JAX's default backend is the CPU, else None (one
+    block)."""
+    if chunk_frames == "auto":
+        return CPU_BLOCK_FRAMES if jax.default_backend() == "cpu" else None
+    return chunk_frames
+
+
 def solve_sqp(
     model: Model,
     q0: Float[Array, "F S 12"],
@@ -360,17 +374,21 @@ def solve_sqp(
     constraint_tol: float,
     step_tol: float,
     max_steps: int,
-    chunk_frames: int | None = None,
+    chunk_frames: int | str | None = None,
     max_step: float = 0.05,
     newton_below: float = 0.0,
     moments: MarkerMoments | None = None,
     multipliers: bool = True,
+    active: Bool[Array, " F"] | None = None,
 ):
     """Solve every frame from ``q0`` (projected onto the rigid manifold first).
 
     With ``chunk_frames``, a trial longer than that is solved ``chunk_frames`` at a time
-    (``lax.map``), so that the working set of each iteration stays in the CPU's caches and
-    the time grows linearly with the number of frames.
+    (``lax.map``), each block iterating until its own frames are done: a converged frame
+    waits only for the slowest of its block, and the time grows linearly with the number of
+    frames. ``active`` (``[F]`` bool; None: every frame): the frames to solve. The others
+    (frames without markers, padding) take no step, cost nothing in a block of their own, and
+    are returned as ``q0`` projected, with code 1 and 0 steps.
 
     Returns ``(q, multipliers [F, C], code, steps)`` with codes 0 (converged: last step
     ``<= step_tol`` in m and rad, then every constraint ``<= constraint_tol``),
@@ -382,6 +400,7 @@ def solve_sqp(
     solve's time).
     """
     F = q0.shape[0]
+    chunk_frames = block_frames(chunk_frames)
     if chunk_frames is not None and F > chunk_frames:
         n = -(-F // chunk_frames)
         pad = n * chunk_frames - F
@@ -391,7 +410,7 @@ def solve_sqp(
             return x.reshape((n, chunk_frames) + x.shape[1:])
 
         def one(args):
-            q, m, w, mom = args
+            q, m, w, mom, act = args
             return solve_sqp(
                 model,
                 q,
@@ -404,10 +423,15 @@ def solve_sqp(
                 newton_below=newton_below,
                 moments=mom,
                 multipliers=multipliers,
+                active=act,
             )
 
         mom = marker_moments(model, markers, weights) if moments is None else moments
-        out = jax.lax.map(one, (chunks(q0), chunks(markers), chunks(weights), jax.tree_util.tree_map(chunks, mom)))
+        act = jnp.ones(F, bool) if active is None else active
+        act = jnp.concatenate([act, jnp.zeros(pad, bool)]).reshape(n, chunk_frames)  # padding: not solved
+        out = jax.lax.map(
+            one, (chunks(q0), chunks(markers), chunks(weights), jax.tree_util.tree_map(chunks, mom), act)
+        )
         return tuple(x.reshape((n * chunk_frames,) + x.shape[2:])[:F] for x in out)
 
     from ._results import NONFINITE, NOT_CONVERGED, SUCCESS
@@ -423,7 +447,7 @@ def solve_sqp(
         lambda y, args: y,  # the loop's state is q; the step below is the method (see _LockStepSQP)
         _lock_step_sqp()(n_joint=n_joint, max_step=max_step, step_tol=step_tol, newton_below=newton_below),
         q,
-        args=(model, mom, groups),
+        args=(model, mom, groups, jnp.ones(F, bool) if active is None else active),
         max_steps=max_steps,
         throw=False,
         adjoint=optx.ImplicitAdjoint(),
@@ -431,6 +455,8 @@ def solve_sqp(
     q = sol.value
     lam, done, nonfinite, steps, _ = sol.state
     ok = done & ~nonfinite & (constraint_violation(model, q, groups) <= constraint_tol)
+    if active is not None:
+        ok = ok & active
     code = jnp.where(ok, SUCCESS, jnp.where(nonfinite, NONFINITE, NOT_CONVERGED))
     if multipliers:
         lam_full = full_multipliers(model, q, lam, markers, weights, groups)
