@@ -241,6 +241,24 @@ def test_a_staged_solve_is_float64_in_a_process_that_is_not():
     np.testing.assert_allclose(np.asarray(sol.q), np.asarray(reference.q), rtol=0, atol=1e-12)
 
 
+def test_the_synthetic_subject_is_float64_in_a_process_that_is_not():
+    """``gj.synthetic.subject_model`` builds float64 models whatever the process's default: a
+    float32 model's constants (its joint axes rounded to 6e-8) leave the joint constraints unmet
+    by 3e-8 at the solution, so that SHS and UHS sent every frame of the hard synthetic trial to
+    the fallback (0.6 s instead of 0.03 s) in a script that had not called ``gj.configure``."""
+    default = bool(jax.config.jax_enable_x64)
+    gj.synthetic._cached_model.cache_clear()  # built again, in the float32 process
+    jax.config.update("jax_enable_x64", False)
+    try:
+        models = [gj.synthetic.subject_model(j, side) for j in ("SHS", "PPS") for side in ("right", "both")]
+    finally:
+        jax.config.update("jax_enable_x64", default)
+        gj.synthetic._cached_model.cache_clear()
+    for model in models:
+        floats = [x for x in jax.tree_util.tree_leaves(model) if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating)]
+        assert floats and all(jnp.asarray(x).dtype == jnp.float64 for x in floats)
+
+
 def test_missing_markers_get_zero_weight_and_are_reported():
     model, trial, truth = gj.synthetic.walking_trial(joints="SHS", n_frames=40)
     markers = trial.select(model.marker_labels).copy()

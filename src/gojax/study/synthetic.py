@@ -364,8 +364,10 @@ def _cached_model(joints: str, side: str) -> Model:
     return _build_model(joints, q_ref, hjc, lm, labels, seg_of, side)
 
 
+@float64
 def subject_model(joints="SSS", side: str = "right") -> Model:
-    """The synthetic subject's model with the given joint model (no motion generated).
+    """The synthetic subject's model with the given joint model (no motion generated), in float64
+    whatever the process's JAX setting.
 
     ``side``: "right", "left" (the mirrored subject) or "both" (one pelvis and both limbs,
     :func:`gojax.model.bilateral_model` of the right and left models; ``joints`` then is one
