@@ -383,10 +383,10 @@ def solve_sqp(
 ):
     """Solve every frame from ``q0`` (projected onto the rigid manifold first).
 
-    With ``chunk_frames``, a trial longer than that is solved ``chunk_frames`` at a time
-    (``lax.map``), each block iterating until its own frames are done: a converged frame
-    waits only for the slowest of its block, and the time grows linearly with the number of
-    frames. ``active`` (``[F]`` bool; None: every frame): the frames to solve. The others
+    With ``chunk_frames`` (:func:`block_frames`), the iterations run ``chunk_frames`` frames at
+    a time (``lax.map``), each block until its own frames are done: a converged frame waits
+    only for the slowest of its block, and the time grows linearly with the number of frames.
+    The constraint check and the multipliers then take all frames at once. ``active`` (``[F]`` bool; None: every frame): the frames to solve. The others
     (frames without markers, padding) take no step, cost nothing in a block of their own, and
     are returned as ``q0`` projected, with code 1 and 0 steps.
 
@@ -399,67 +399,53 @@ def solve_sqp(
     (for a start that only needs ``q``: their least-squares solve is about a sixth of a
     solve's time).
     """
+    from ._results import NONFINITE, NOT_CONVERGED, SUCCESS
+
     F = q0.shape[0]
+    mom = marker_moments(model, markers, weights) if moments is None else moments
+    act = jnp.ones(F, bool) if active is None else active
+    q = project_to_rigid(model, q0)
+    groups = joint_groups(model)  # constant Jacobian parts, once outside the loop
+    iterate = functools.partial(
+        _iterate, model, groups, max_steps=max_steps, max_step=max_step, step_tol=step_tol, newton_below=newton_below
+    )
     chunk_frames = block_frames(chunk_frames)
-    if chunk_frames is not None and F > chunk_frames:
+    if chunk_frames is not None and F > chunk_frames:  # blocks of frames: only the loop in each
         n = -(-F // chunk_frames)
         pad = n * chunk_frames - F
 
-        def chunks(x):
+        def blocks(x):
             x = jnp.concatenate([x, jnp.broadcast_to(x[-1:], (pad,) + x.shape[1:])]) if pad else x
             return x.reshape((n, chunk_frames) + x.shape[1:])
 
-        def one(args):
-            q, m, w, mom, act = args
-            return solve_sqp(
-                model,
-                q,
-                m,
-                w,
-                constraint_tol=constraint_tol,
-                step_tol=step_tol,
-                max_steps=max_steps,
-                max_step=max_step,
-                newton_below=newton_below,
-                moments=mom,
-                multipliers=multipliers,
-                active=act,
-            )
-
-        mom = marker_moments(model, markers, weights) if moments is None else moments
-        act = jnp.ones(F, bool) if active is None else active
-        act = jnp.concatenate([act, jnp.zeros(pad, bool)]).reshape(n, chunk_frames)  # padding: not solved
-        out = jax.lax.map(
-            one, (chunks(q0), chunks(markers), chunks(weights), jax.tree_util.tree_map(chunks, mom), act)
-        )
-        return tuple(x.reshape((n * chunk_frames,) + x.shape[2:])[:F] for x in out)
-
-    from ._results import NONFINITE, NOT_CONVERGED, SUCCESS
-
-    mom = marker_moments(model, markers, weights) if moments is None else moments
-    q = project_to_rigid(model, q0)
-    n_joint = sum(j.n_equations for j in model.joints)
-    groups = joint_groups(model)  # constant Jacobian parts, once outside the loop
-
-    import optimistix as optx
-
-    sol = optx.root_find(
-        lambda y, args: y,  # the loop's state is q; the step below is the method (see _LockStepSQP)
-        _lock_step_sqp()(n_joint=n_joint, max_step=max_step, step_tol=step_tol, newton_below=newton_below),
-        q,
-        args=(model, mom, groups, jnp.ones(F, bool) if active is None else active),
-        max_steps=max_steps,
-        throw=False,
-        adjoint=optx.ImplicitAdjoint(),
-    )
-    q = sol.value
-    lam, done, nonfinite, steps, _ = sol.state
-    ok = done & ~nonfinite & (constraint_violation(model, q, groups) <= constraint_tol)
-    if active is not None:
-        ok = ok & active
+        act_blocks = jnp.concatenate([act, jnp.zeros(pad, bool)]).reshape(n, chunk_frames)  # padding: not solved
+        out = jax.lax.map(lambda a: iterate(*a), (blocks(q), jax.tree_util.tree_map(blocks, mom), act_blocks))
+        q, lam, done, nonfinite, steps = (x.reshape((n * chunk_frames,) + x.shape[2:])[:F] for x in out)
+    else:
+        q, lam, done, nonfinite, steps = iterate(q, mom, act)
+    ok = done & ~nonfinite & (constraint_violation(model, q, groups) <= constraint_tol) & act
     code = jnp.where(ok, SUCCESS, jnp.where(nonfinite, NONFINITE, NOT_CONVERGED))
     if multipliers:
         lam_full = full_multipliers(model, q, lam, markers, weights, groups)
     else:
         lam_full = jnp.zeros((q.shape[0], model.n_constraints), q.dtype)
     return q, lam_full, code.astype(jnp.int32), steps
+
+
+def _iterate(model, groups, q, mom, active, *, max_steps, max_step, step_tol, newton_below):
+    """The lock-step loop of :func:`solve_sqp` on the frames of ``q`` (on the rigid manifold):
+    ``(q, joint multipliers, done, non-finite, steps)`` per frame."""
+    import optimistix as optx
+
+    n_joint = sum(j.n_equations for j in model.joints)
+    sol = optx.root_find(
+        lambda y, args: y,  # the loop's state is q; the step below is the method (see _LockStepSQP)
+        _lock_step_sqp()(n_joint=n_joint, max_step=max_step, step_tol=step_tol, newton_below=newton_below),
+        q,
+        args=(model, mom, groups, active),
+        max_steps=max_steps,
+        throw=False,
+        adjoint=optx.ImplicitAdjoint(),
+    )
+    lam, done, nonfinite, steps, _ = sol.state
+    return sol.value, lam, done, nonfinite, steps
