@@ -29,8 +29,8 @@ class RigidSQP(eqx.Module):
     (and, with ``newton_below``, Newton's near the solution).
 
     Each segment moves rigidly (a rotation about its marker centroid and a translation),
-    so only the joint constraints enter the linear algebra; all frames step in lock-step
-    with a block-structured, frame-vectorised Cholesky solve, the loop run by
+    so only the joint constraints enter the linear algebra; the frames step in lock-step (in
+    blocks of ``chunk_frames``) with a block-structured, frame-vectorised Cholesky solve, the loop run by
     :func:`optimistix.root_find`. With ``newton_below > 0``, once a frame's step is below it,
     its steps take the Lagrangian's curvature (markers, rotations and the joint constraints'
     constant Hessians, with the last multipliers) and converge quadratically. The fastest method.
@@ -125,9 +125,10 @@ class Padding(eqx.Module):
             off again), so that every trial length shares the program of its joint model
             (and the persistent compilation cache serves every trial). False: the whole
             trial in one call, unpadded (a program per trial length).
-        chunk_frames: frames per call (times the number of devices). Frames are solved
-            in lock-step within a call, so a chunk also bounds how long a converged frame
-            waits for a slow one; at most ``chunk_frames - 1`` padding frames per trial.
+        chunk_frames: frames per call (times the number of devices); at most
+            ``chunk_frames - 1`` padding frames per trial. Within a call the rigid SQP's frames
+            step in lock-step in blocks (:attr:`RigidSQP.chunk_frames`), and padding frames take
+            no step.
         marker_slots: pad every segment's markers to this many slots (a multiple of 4 at
             least as large as the largest segment's count; 0: no marker padding), so that
             models of different marker sets share one program per joint model.

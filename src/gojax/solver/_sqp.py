@@ -27,8 +27,9 @@ constraints ``Phi(Q) = 0`` — but solved with its structure in view:
   with ``J0`` and the constant Hessian ``H0`` taken by autodiff once per solve; a new
   primitive that declares no degree is differentiated (reverse mode) at every iterate.
   Either way a new mechanism needs no derivative written by hand.
-* **No per-frame while loop.** All frames take the same iteration; the loop stops when
-  every frame has converged (or ``max_steps``); a converged frame is frozen.
+* **No per-frame while loop.** All frames of a block (:attr:`~gojax.RigidSQP.chunk_frames`, 32
+  on a CPU) take the same iteration; a block's loop stops when every frame of it has converged
+  (or ``max_steps``); a converged frame is frozen, and a frame without markers takes no step.
 
 Gauss-Newton SQP drops the curvature of the constraints weighted by their multipliers,
 so it converges linearly near the solution (a factor of about 50-100 per step on gait
