@@ -387,9 +387,11 @@ def solve_sqp(
     With ``chunk_frames`` (:func:`block_frames`), the iterations run ``chunk_frames`` frames at
     a time (``lax.map``), each block until its own frames are done: a converged frame waits
     only for the slowest of its block, and the time grows linearly with the number of frames.
-    The constraint check and the multipliers then take all frames at once. ``active`` (``[F]`` bool; None: every frame): the frames to solve. The others
-    (frames without markers, padding) take no step, cost nothing in a block of their own, and
-    are returned as ``q0`` projected, with code 1 and 0 steps.
+    The constraint check and the multipliers then take all frames at once.
+
+    ``active`` (``[F]`` bool; None: every frame): the frames to solve. The others (frames
+    without markers, padding) take no step, cost nothing in a block of their own, and are
+    returned as ``q0`` projected, with code 1 and 0 steps.
 
     Returns ``(q, multipliers [F, C], code, steps)`` with codes 0 (converged: last step
     ``<= step_tol`` in m and rad, then every constraint ``<= constraint_tol``),
