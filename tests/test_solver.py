@@ -241,6 +241,21 @@ def test_a_staged_solve_is_float64_in_a_process_that_is_not():
     np.testing.assert_allclose(np.asarray(sol.q), np.asarray(reference.q), rtol=0, atol=1e-12)
 
 
+def test_a_staged_solve_with_some_frames_started_gives_the_solution_of_all():
+    """A staged model with ``q_init`` on some frames (NaN rows elsewhere): the frames it starts skip
+    the spherical first stage, the others take it, and every frame reaches the solution of the
+    solve without ``q_init``."""
+    model, trial, _ = gj.synthetic.walking_trial(joints="SPS", n_frames=20, noise_mm=1.0, sta_mm=3.0, seed=5)
+    solver = gj.Solver(fallback=(), compilation="quick")
+    reference = gj.solve(model, trial, solver)
+    q_init = np.array(reference.q)
+    q_init[1::2] = np.nan  # odd frames: the marker-based guess, then the spherical stage
+    sol = gj.solve(model, trial, solver, q_init=q_init)
+    assert bool(np.all(reference.converged)) and bool(np.all(sol.converged)), sol.report()
+    np.testing.assert_allclose(np.asarray(sol.q), np.asarray(reference.q), rtol=0, atol=1e-9)
+    assert int(np.max(np.asarray(sol.steps)[0::2])) <= 2  # started at the solution
+
+
 def test_the_synthetic_subject_is_float64_in_a_process_that_is_not():
     """``gj.synthetic.subject_model`` builds float64 models whatever the process's default: a
     float32 model's constants (its joint axes rounded to 6e-8) leave the joint constraints unmet

@@ -172,8 +172,8 @@ def solve_arrays(
             q0 = jax.lax.cond(
                 jnp.all(given | ~frame_ok),
                 lambda q: q,
-                lambda q: jnp.where(
-                    given[:, None, None], q, _spherical_start(model, solver, q, m, weights, moments, frame_ok)
+                lambda q: jnp.where(  # the frames q_init starts take no spherical step
+                    given[:, None, None], q, _spherical_start(model, solver, q, m, weights, moments, frame_ok & ~given)
                 ),
                 q0,
             )
