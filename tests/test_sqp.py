@@ -80,6 +80,22 @@ def test_marker_moments_give_the_gradient_and_gauss_newton_hessian():
                 np.testing.assert_allclose(np.asarray(H[s, :, t, :]), 0.0, atol=0.0)
 
 
+def test_marker_moments_give_the_gradient_in_natural_coordinates():
+    """``natural_marker_gradient`` (from the moments, which the multipliers of every solve take)
+    against autodiff of the objective written with the markers, on a frame with a marker
+    missing and away from the solution (the gradient is not small there)."""
+    model, q, m, w = _frame("PPS")
+    q = q + 0.01 * jax.random.normal(jax.random.key(3), q.shape)  # off the rigid manifold too
+    g = sqp.natural_marker_gradient(q, sqp.marker_moments(model, m, w))
+
+    def objective(qq):
+        return 0.5 * jnp.sum(w[0, :, None] * (m[0] - _frame_markers(model, qq)) ** 2)
+
+    ref = jax.jit(jax.grad(objective))(q[0])
+    assert float(jnp.max(jnp.abs(ref))) > 1e-3  # a gradient worth comparing
+    np.testing.assert_allclose(np.asarray(g[0]), np.asarray(ref), rtol=1e-10, atol=1e-13)
+
+
 @pytest.mark.parametrize("joints", ["PPS", "UHS"])
 def test_joint_jacobian_matches_central_differences(joints):
     model, q, m, w = _frame(joints)

@@ -66,13 +66,20 @@ from jaxtyping import Array, Bool, Float
 
 from ..geometry import _frames as frames
 from ..geometry import _natural as natural
-from ..model._model import Model, _frame_markers
+from ..model._model import Model
 from ._cholesky import schur_pattern, spd_solve
 from ._joint_jacobians import group_jacobians, joint_groups, joint_residuals, natural_jacobian, to_motion
 from ._moments import MarkerMoments, marker_moments
 from ._tree_kkt import AUGMENTATION, augment, lagrangian_curvature, segment_tree, tree_kkt_solve
 
-__all__ = ["solve_sqp", "project_to_rigid", "full_multipliers", "marker_gradient_hessian", "constraint_violation"]
+__all__ = [
+    "solve_sqp",
+    "project_to_rigid",
+    "full_multipliers",
+    "marker_gradient_hessian",
+    "natural_marker_gradient",
+    "constraint_violation",
+]
 
 # --------------------------------------------------------------------------- small vector algebra
 
@@ -261,28 +268,51 @@ def project_to_rigid(model: Model, q: Float[Array, "F S 12"]) -> Float[Array, "F
     return natural.assemble(rot(B[:, :, 0]), rP, rP - rot(B[:, :, 1]), rot(B[:, :, 2]))
 
 
-def full_multipliers(model: Model, q, lam_joint, markers, weights, groups=None) -> Float[Array, "F C"]:
+def natural_marker_gradient(q: Float[Array, "F S 12"], mom: MarkerMoments) -> Float[Array, "F S 12"]:
+    """Gradient of the marker objective ``f = 1/2 sum_j w_j |N(n_j) Q - m_j|^2`` with respect
+    to each segment's natural coordinates ``(u, rP, rD, w)`` (m, unitless and m per unit), from
+    the moments alone: with ``r_j = N(n_j) Q - m_j``, ``sum w r = W (c - m_bar)`` (``c``: the
+    marker centroid) and ``sum w n r^T = n_bar (sum w r)^T + M B^T - P`` (``M``, ``P``: the
+    moments' ``coords_moment`` and ``cross_moment``; ``B^T``: rows ``u, v, w``), so that
+    ``df/du = (sum w n r^T)_1``, ``df/drP = sum w r + (sum w n r^T)_2``, ``df/drD = -(sum w n
+    r^T)_2`` and ``df/dw = (sum w n r^T)_3``."""
+    W = mom.weight
+    c = _centroid(q, mom.mean_coords)
+    r_sum = W[..., None] * (c - mom.measured_mean)  # [F, S, 3]
+    MB = sum(mom.coords_moment[..., :, j, None] * b[..., None, :] for j, b in enumerate(_basis(q)))  # M B^T
+    nr = mom.mean_coords[..., :, None] * r_sum[..., None, :] + MB - mom.cross_moment  # sum w n r^T [F, S, 3, 3]
+    return jnp.concatenate([nr[..., 0, :], r_sum + nr[..., 1, :], -nr[..., 1, :], nr[..., 2, :]], axis=-1)
+
+
+def full_multipliers(
+    model: Model, q, lam_joint, markers, weights, groups=None, moments: MarkerMoments | None = None
+) -> Float[Array, "F C"]:
     """Multipliers of every constraint (rigid-body ones first, as in
     ``model.constraint_names``), from the joint ones: the rigid multipliers of each
     segment solve ``K_r K_r^T lam_r = -K_r grad_Q (f + lam_J . Phi_J)`` (least squares
-    on the stationarity of the Lagrangian, exact at a KKT point). The joint term of the
-    gradient comes from the groups' Jacobians (:func:`~gojax.solver.natural_jacobian`;
-    ``groups``: :func:`~gojax.solver.joint_groups` of ``model``, made unless given)."""
+    on the stationarity of the Lagrangian, exact at a KKT point). The marker term of the
+    gradient comes from the marker moments (:func:`natural_marker_gradient`; ``moments``:
+    :func:`~gojax.solver.marker_moments` of ``markers`` and ``weights``, made unless given),
+    the joint term from the groups' Jacobians (:func:`~gojax.solver.natural_jacobian`;
+    ``groups``: :func:`~gojax.solver.joint_groups` of ``model``, made unless given). The
+    products over the 6 rigid-body equations and 12 coordinates are elementwise sums: as
+    batched matrix products, the 6 x 12 by 12 x 6 product of every frame and segment took a
+    third of a millisecond per 256 frames."""
     F, S = q.shape[:2]
-
-    def marker_gradient(qf, mf, wf):
-        return jax.grad(lambda qq: 0.5 * jnp.sum(wf[:, None] * (mf - _frame_markers(model, qq)) ** 2))(qf)
-
-    gamma = jax.vmap(marker_gradient)(q, markers, weights)  # [F, S, 12]
+    mom = marker_moments(model, markers, weights) if moments is None else moments
+    gamma = list(jnp.unstack(natural_marker_gradient(q, mom), axis=1))  # [F, 12] per segment
     for g in joint_groups(model) if groups is None else groups:
         _, G = natural_jacobian(g, q)  # [F, k, t, 12]
-        gamma = gamma.at[:, np.asarray(g.segments)].add(jnp.einsum("fk,fkti->fti", lam_joint[:, np.asarray(g.rows)], G))
+        term = jnp.sum(lam_joint[:, np.asarray(g.rows), None, None] * G, axis=1)  # [F, t, 12]
+        for j, s in enumerate(g.segments):
+            gamma[s] = gamma[s] + term[:, j]
+    gamma = jnp.stack(gamma, axis=1)
     rigid = jax.jacrev(natural.rigid_body_constraints)  # one segment: [6, 12]
     Kr = jax.vmap(jax.vmap(rigid), in_axes=(0, None, None, None, None))(
         q, model.length, model.alpha, model.beta, model.gamma
     )  # [F, S, 6, 12]
-    A = jnp.einsum("fsaj,fsbj->fsab", Kr, Kr)
-    lam_r = spd_solve(A, -jnp.einsum("fsaj,fsj->fsa", Kr, gamma))
+    A = jnp.sum(Kr[..., :, None, :] * Kr[..., None, :, :], axis=-1)
+    lam_r = spd_solve(A, -jnp.sum(Kr * gamma[..., None, :], axis=-1))
     return jnp.concatenate([lam_r.reshape(F, 6 * S), lam_joint], axis=-1)
 
 
@@ -399,8 +429,7 @@ def solve_sqp(
     missing markers; every frame must have at least 3 weighted markers per segment.
     ``moments``: :func:`~gojax.solver.marker_moments` of ``markers`` and ``weights``, when
     the caller has them already. ``multipliers=False`` returns zeros for the multipliers
-    (for a start that only needs ``q``: their least-squares solve is about a sixth of a
-    solve's time).
+    (for a start that only needs ``q``, which then skips their least-squares solve).
     """
     from ._results import NONFINITE, NOT_CONVERGED, SUCCESS
 
@@ -429,7 +458,7 @@ def solve_sqp(
     ok = done & ~nonfinite & (constraint_violation(model, q, groups) <= constraint_tol) & act
     code = jnp.where(ok, SUCCESS, jnp.where(nonfinite, NONFINITE, NOT_CONVERGED))
     if multipliers:
-        lam_full = full_multipliers(model, q, lam, markers, weights, groups)
+        lam_full = full_multipliers(model, q, lam, markers, weights, groups, mom)
     else:
         lam_full = jnp.zeros((q.shape[0], model.n_constraints), q.dtype)
     return q, lam_full, code.astype(jnp.int32), steps
