@@ -193,9 +193,8 @@ def natural_jacobian(g: _JointGroup, q: Float[Array, "F S 12"]):
     x = q[:, np.asarray(g.segments)].reshape(F, -1)
     if g.H0 is not None:
         # Phi(x) = Phi(0) + J0 x + x^T H0 x / 2 exactly; with G = J0 + H0 x that is
-        # Phi(0) + (J0 + G) x / 2 (rounding ~1e-16 |x|^2, far below the tolerances); the
-        # products over x's 24-36 coordinates as elementwise sums, which XLA fuses (a dot of a
-        # few rows is a kernel of its own, and the solver's iterations cost per kernel)
+        # Phi(0) + (J0 + G) x / 2 (rounding ~1e-16 |x|^2, far below the tolerances). H0 x is
+        # a dot; as elementwise sums, which XLA fuses, it was 1.0-1.1x slower (2026-12-25)
         G = g.J0 + jnp.einsum("kab,fb->fka", g.H0, x)
         phi = g.phi0 + 0.5 * jnp.sum((g.J0 + G) * x[:, None, :], axis=-1)
     elif g.J0 is not None:  # linear: Phi(x) = Phi(0) + J0 x
