@@ -453,3 +453,32 @@ def test_a_staged_solve_takes_its_programs_in_memory_without_a_thread(monkeypatc
     again = gj.solve(model, trial, solver=solver)
     np.testing.assert_array_equal(np.asarray(again.q), np.asarray(first.q))
     assert again.timing.compile_seconds == 0.0
+
+
+def test_host_work_is_kept_per_model_object_and_never_shared_by_equal_looking_ones():
+    """The host work kept between calls of ``gj.solve`` (:mod:`gojax._memo`) is found by the
+    model and settings objects themselves: a second model of the same structure with other
+    constants gets its own solution, the first model's solution comes back unchanged after it,
+    and a copy of the second (equal, another object) gives the second's solution."""
+    import equinox as eqx
+
+    from gojax._memo import IdentityMemo
+
+    calls = []
+    memo = IdentityMemo(lambda a, b: calls.append((a, b)) or len(calls), size=2)
+    x, y, x_again = [1.0], [2.0], [1.0]
+    assert memo(x, y) == 1 and memo(x, y) == 1  # kept
+    assert memo(x_again, y) == 2  # equal, but another object: computed
+    assert memo(y, x) == 3 and memo(x, y) == 4  # (x, y) dropped: only the last 2 are kept
+
+    _, trial, _ = gj.synthetic.walking_trial(joints="PPS", n_frames=12, noise_mm=1.0, sta_mm=3.0, seed=5)
+    model = gj.synthetic.subject_model("PPS")
+    other = eqx.tree_at(lambda m: m.marker_coords, model, model.marker_coords * 1.02)  # the markers moved
+    solver = gj.Solver(compilation="quick")  # the quick programs: the same host work, less to compile
+    first = np.asarray(gj.solve(model, trial, solver=solver).q)
+    second = np.asarray(gj.solve(other, trial, solver=solver).q)
+    assert np.nanmax(np.abs(second - first)) > 1e-4  # the other model's own answer
+    np.testing.assert_array_equal(np.asarray(gj.solve(model, trial, solver=solver).q), first)
+    copy = jax.tree_util.tree_map(lambda a: a.copy() if hasattr(a, "copy") else a, other)
+    assert copy is not other
+    np.testing.assert_array_equal(np.asarray(gj.solve(copy, trial, solver=gj.Solver(compilation="quick")).q), second)

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import jax
 
+from ._memo import IdentityMemo
+
 __all__ = ["program_key"]
 
 
@@ -69,16 +71,29 @@ def _digest(parts: tuple) -> str:
 _known_digest = functools.lru_cache(maxsize=4096)(_digest)
 
 
+def _static_parts(static) -> tuple:
+    """``static``'s pytree structure and its leaves with their types (2 and 2.0 are equal, not
+    the same program)."""
+    static_leaves, static_def = jax.tree_util.tree_flatten(static)
+    return static_def, tuple((type(x), x) for x in static_leaves)
+
+
+#: :func:`_static_parts` kept per ``static`` object: flattening a model's structure (its joints'
+#: primitives) is most of a key's cost, and :func:`gojax.solve` passes the same ``static`` object
+#: on every call with one model and one set of settings (:mod:`gojax._memo`)
+_known_static_parts = IdentityMemo(_static_parts, size=64)
+
+
 def program_key(name: str, static, treedef, leaves) -> str:
     """The program cache's key of the program ``name`` of ``static`` (everything that is not an
     array) on inputs ``leaves`` (arrays or :class:`jax.ShapeDtypeStruct`) of pytree ``treedef``."""
-    static_leaves, static_def = jax.tree_util.tree_flatten(static)
+    static_def, static_leaves = _known_static_parts(static)
     parts = (
         name,
         os.environ.get("XLA_FLAGS", ""),
         bool(jax.config.jax_enable_x64),
         static_def,
-        tuple((type(x), x) for x in static_leaves),  # typed: 2 and 2.0 are equal, not the same program
+        static_leaves,
         treedef,
         tuple((x.shape, x.dtype, getattr(x, "weak_type", False)) for x in leaves),
     )

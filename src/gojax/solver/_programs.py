@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._cache import PROGRAM_LOAD_EVENT, prepare_program, ready_program, run_program, use_quick
+from .._memo import IdentityMemo
 from ..model._model import Model
 from ._core import solve_arrays, start_arrays
 from ._results import _SOLUTION_ARRAYS, Solution
@@ -73,8 +74,8 @@ def _solve_chunk(
     if sharding is not None:  # frames split across devices: one block of frames (RigidSQP.chunk_frames)
         solver = _one_block(solver)
         return solve_arrays(model, solver, jax.device_put(jnp.asarray(markers), sharding), q_init)
-    arrays, static = eqx.partition(model, eqx.is_array)
-    out = run_program("solve", _solve_program, (static, solver), (arrays, markers, q_init), label=label, quick=quick)
+    arrays, static = model_parts(model, solver)
+    out = run_program("solve", _solve_program, static, (arrays, markers, q_init), label=label, quick=quick)
     return Solution(**dict(zip(_SOLUTION_ARRAYS, out)))
 
 
@@ -145,15 +146,26 @@ def _staged_joints(joint_models: dict, solver: Solver) -> bool:
     return solver.staged == "always"
 
 
+@IdentityMemo
 def _from_start(main: Solver) -> Solver:
     """The settings of the second program of a staged solve (:func:`staged_solve`)."""
     return dataclasses.replace(main, staged="never")
 
 
+@IdentityMemo
 def _main_settings(solver: Solver) -> Solver:
     """The settings of the main program: ``solver`` without its fallback methods (and with the
     default :attr:`Solver.compilation`: how a program is compiled is not part of what it is)."""
     return dataclasses.replace(solver, fallback=(), compilation="tiered")
+
+
+@IdentityMemo
+def model_parts(model: Model, solver: Solver) -> tuple:
+    """``(arrays, (static, solver))``: the model's arrays and the static part of a program of it
+    with these settings (:func:`equinox.partition`), one object per model and settings, so that
+    the program's key is found without flattening the model again (:mod:`gojax._memo`)."""
+    arrays, static = eqx.partition(model, eqx.is_array)
+    return arrays, (static, solver)
 
 
 def _quick(compilation: str, label: str, frames: int) -> bool:
@@ -184,21 +196,17 @@ def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, co
     ``main`` without ``q_init`` (``tests/test_solver.py``). Programs already in memory are
     taken at once; otherwise both are made ready side by side (:func:`_prepare_two`, on two
     threads). Returns the chunks' solutions."""
-    from_start = _from_start(main)
-    label_start = program_label(model.joint_models, main, chunk, stage="start")
-    label = program_label(model.joint_models, from_start, chunk, True)
+    layout = _staged_layouts(model, main).setdefault((chunk, markers.shape[1:], markers.dtype), {})
+    if not layout:  # the first call with this model, these settings and this marker layout
+        layout.update(_staged_layout(model, main, chunk, markers))
     frames = markers.shape[0]
-    quick_start, quick = _quick(compilation, label_start, frames), _quick(compilation, label, frames)
-    arrays, static = eqx.partition(model, eqx.is_array)
-    m_aval = jax.ShapeDtypeStruct((chunk,) + markers.shape[1:], markers.dtype)
-    q_aval = jax.ShapeDtypeStruct((chunk, model.n_segments, 12), np.float64)
-    ok_aval = jax.ShapeDtypeStruct((chunk,), np.bool_)
-    start_args = ("start", (static, main), (arrays, m_aval), label_start, quick_start)
-    solve_args = ("from-start", (static, from_start), (arrays, m_aval, q_aval, ok_aval), label, quick)
+    quick_start, quick = (_quick(compilation, layout[k], frames) for k in ("label_start", "label"))
+    start_args = ("start", layout["static_start"], layout["dynamic_start"], layout["label_start"], quick_start)
+    solve_args = ("from-start", layout["static"], layout["dynamic"], layout["label"], quick)
     first, solve = (ready_program(n, s, d, label=lb, quick=qk) for n, s, d, lb, qk in (start_args, solve_args))
     if first is None or solve is None:  # not both in memory: prepared side by side
         first, solve = _prepare_two(start_args, solve_args)
-    model_leaves = jax.tree_util.tree_leaves(arrays)  # the programs' inputs: these, then the chunk's
+    model_leaves = layout["model_leaves"]  # the programs' inputs: these, then the chunk's
     parts = []
     for a in range(0, frames, chunk):  # both programs ready: called without their look-up
         m = markers[a : a + chunk]
@@ -206,6 +214,32 @@ def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, co
         out = solve(*model_leaves, m, *start)
         parts.append(Solution(**dict(zip(_SOLUTION_ARRAYS, out))))
     return parts
+
+
+@IdentityMemo
+def _staged_layouts(model: Model, main: Solver) -> dict:
+    """:func:`_staged_layout` of this model and these settings, per chunk and marker layout
+    (filled by :func:`staged_solve`)."""
+    return {}
+
+
+def _staged_layout(model: Model, main: Solver, chunk: int, markers: np.ndarray) -> dict:
+    """What the two programs of :func:`staged_solve` are, apart from their chunk's markers: their
+    labels, static parts, inputs' structure (:class:`jax.ShapeDtypeStruct`) and the model's arrays."""
+    from_start = _from_start(main)
+    arrays, static = eqx.partition(model, eqx.is_array)
+    m_aval = jax.ShapeDtypeStruct((chunk,) + markers.shape[1:], markers.dtype)
+    q_aval = jax.ShapeDtypeStruct((chunk, model.n_segments, 12), np.float64)
+    ok_aval = jax.ShapeDtypeStruct((chunk,), np.bool_)
+    return {
+        "label_start": program_label(model.joint_models, main, chunk, stage="start"),
+        "label": program_label(model.joint_models, from_start, chunk, True),
+        "static_start": (static, main),
+        "dynamic_start": (arrays, m_aval),
+        "static": (static, from_start),
+        "dynamic": (arrays, m_aval, q_aval, ok_aval),
+        "model_leaves": jax.tree_util.tree_leaves(arrays),
+    }
 
 
 def _prepare_two(start_args: tuple, solve_args: tuple) -> tuple:

@@ -30,6 +30,7 @@ markers by implicit differentiation, whichever path ran.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Sequence
 
@@ -78,6 +79,13 @@ def frame_sharding(devices=None) -> NamedSharding:
     """Sharding of an array's leading (frame) axis over ``devices`` (default: all)."""
     devices = list(jax.devices() if devices is None else devices)
     return NamedSharding(Mesh(np.asarray(devices), ("frames",)), PartitionSpec("frames"))
+
+
+@functools.cache
+def _default_solver() -> Solver:
+    """``Solver()``, one object for every call without settings: the host work that depends only
+    on the model and the settings is then kept between calls (:mod:`gojax._memo`)."""
+    return Solver()
 
 
 def _traced(*trees) -> bool:
@@ -287,7 +295,7 @@ def solve(
     Raises:
         InputError: markers of the wrong shape or units, a wrong ``q_init``.
     """
-    solver = Solver() if solver is None else solver
+    solver = _default_solver() if solver is None else solver
     if not isinstance(solver, Solver):
         raise InputError(f"solver must be a gj.Solver, got {type(solver).__name__}")
     if isinstance(trial, (list, tuple)):
