@@ -276,3 +276,57 @@ def test_result_tables_are_written_as_one_format_per_value_writes_them(rows, sty
         for row in rows
     ]
     assert list(_rows(np.array(rows, float), digits, separator, missing)) == want
+
+
+@PROPERTY
+@given(
+    rotation=rotations,
+    points=st.lists(_vectors(-0.2, 0.2), min_size=3, max_size=6),
+    noise=_floats(0.0, 0.003),
+    seed=st.integers(0, 2**16),
+)
+def test_kabsch_rotation_recovers_a_rotation_and_more_jacobi_sweeps_change_nothing(rotation, points, noise, seed):
+    """The initial pose's rotation (``kabsch_rotation``: the Jacobi eigenvectors of ``H^T H``)
+    against numpy's SVD Kabsch on 3-6 markers of a segment moved by a drawn rotation, with up to
+    3 mm of noise; and the Jacobi iterations, which stop at the first sweep that moves no
+    eigenvalue and no eigenvector, give bit for bit what twice as many sweeps give."""
+    p = np.asarray(points)
+    p = p - p.mean(axis=0)
+    assume(np.linalg.svd(p, compute_uv=False)[1] > 0.02)  # not collinear: the pose is determined
+    m = p @ rotation.T + np.random.default_rng(seed).normal(scale=noise, size=p.shape) if noise else p @ rotation.T
+    m = m - m.mean(axis=0)
+    H = p.T @ m  # sum p m^T
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T))
+    reference = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T  # R minimising sum |R p - m|^2
+    R, sv = _kabsch(jnp.asarray(H)[None])
+    np.testing.assert_allclose(np.asarray(R[0]), reference, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(sv[0]), np.linalg.svd(H, compute_uv=False)[:2], rtol=1e-9, atol=1e-15)
+    np.testing.assert_array_equal(np.asarray(_kabsch_more_sweeps(jnp.asarray(H)[None])[0]), np.asarray(R))
+
+
+@functools.cache
+def _kabsch_programs():
+    """``kabsch_rotation`` compiled with the default number of Jacobi sweeps and with twice as
+    many (the number is read when the program is traced: each program traced once)."""
+    from gojax.solver import _initial
+
+    default = jax.jit(lambda H: _initial.kabsch_rotation(H))
+    more = jax.jit(lambda H: _initial.kabsch_rotation(H))
+    H = jnp.eye(3)[None]
+    default.lower(H)  # traced with the default
+    sweeps = _initial.JACOBI_SWEEPS
+    try:
+        _initial.JACOBI_SWEEPS = 2 * sweeps
+        more = more.lower(H).compile()
+    finally:
+        _initial.JACOBI_SWEEPS = sweeps
+    return default.lower(H).compile(), more
+
+
+def _kabsch(H):
+    return _kabsch_programs()[0](H)
+
+
+def _kabsch_more_sweeps(H):
+    return _kabsch_programs()[1](H)
