@@ -11,6 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "src" / "gojax"
 LAYERS = [
     "_errors",
+    "_memo",
     "_tiers",
     "_program_keys",
     "_cache",

@@ -270,8 +270,9 @@ def project_to_rigid(model: Model, q: Float[Array, "F S 12"]) -> Float[Array, "F
 
 def natural_marker_gradient(q: Float[Array, "F S 12"], mom: MarkerMoments) -> Float[Array, "F S 12"]:
     """Gradient of the marker objective ``f = 1/2 sum_j w_j |N(n_j) Q - m_j|^2`` with respect
-    to each segment's natural coordinates ``(u, rP, rD, w)`` (m, unitless and m per unit), from
-    the moments alone: with ``r_j = N(n_j) Q - m_j``, ``sum w r = W (c - m_bar)`` (``c``: the
+    to each segment's natural coordinates ``(u, rP, rD, w)`` (``[F, S, 12]``; m^2 per unit of
+    ``u`` and ``w``, m per metre of ``rP`` and ``rD``, as ``f`` is in weighted m^2), from the
+    moments alone: with ``r_j = N(n_j) Q - m_j``, ``sum w r = W (c - m_bar)`` (``c``: the
     marker centroid) and ``sum w n r^T = n_bar (sum w r)^T + M B^T - P`` (``M``, ``P``: the
     moments' ``coords_moment`` and ``cross_moment``; ``B^T``: rows ``u, v, w``), so that
     ``df/du = (sum w n r^T)_1``, ``df/drP = sum w r + (sum w n r^T)_2``, ``df/drD = -(sum w n
