@@ -146,7 +146,6 @@ def _staged_joints(joint_models: dict, solver: Solver) -> bool:
     return solver.staged == "always"
 
 
-@IdentityMemo
 def _from_start(main: Solver) -> Solver:
     """The settings of the second program of a staged solve (:func:`staged_solve`)."""
     return dataclasses.replace(main, staged="never")
@@ -196,9 +195,8 @@ def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, co
     ``main`` without ``q_init`` (``tests/test_solver.py``). Programs already in memory are
     taken at once; otherwise both are made ready side by side (:func:`_prepare_two`, on two
     threads). Returns the chunks' solutions."""
-    layout = _staged_layouts(model, main).setdefault((chunk, markers.shape[1:], markers.dtype), {})
-    if not layout:  # the first call with this model, these settings and this marker layout
-        layout.update(_staged_layout(model, main, chunk, markers))
+    layouts, key = _staged_layouts(model, main), (chunk, markers.shape[1:], markers.dtype)
+    layout = layouts.get(key) or layouts.setdefault(key, _staged_layout(model, main, chunk, markers))
     frames = markers.shape[0]
     quick_start, quick = (_quick(compilation, layout[k], frames) for k in ("label_start", "label"))
     start_args = ("start", layout["static_start"], layout["dynamic_start"], layout["label_start"], quick_start)
@@ -225,9 +223,12 @@ def _staged_layouts(model: Model, main: Solver) -> dict:
 
 def _staged_layout(model: Model, main: Solver, chunk: int, markers: np.ndarray) -> dict:
     """What the two programs of :func:`staged_solve` are, apart from their chunk's markers: their
-    labels, static parts, inputs' structure (:class:`jax.ShapeDtypeStruct`) and the model's arrays."""
+    labels, static parts, inputs' structure (:class:`jax.ShapeDtypeStruct`) and the model's arrays
+    (the partition of :func:`model_parts`: one per model and settings). Made once per model,
+    settings and marker layout, so the second program's settings are too: their object is part
+    of its static part, which the program's key is found by."""
     from_start = _from_start(main)
-    arrays, static = eqx.partition(model, eqx.is_array)
+    arrays, (static, _) = model_parts(model, main)
     m_aval = jax.ShapeDtypeStruct((chunk,) + markers.shape[1:], markers.dtype)
     q_aval = jax.ShapeDtypeStruct((chunk, model.n_segments, 12), np.float64)
     ok_aval = jax.ShapeDtypeStruct((chunk,), np.bool_)
