@@ -7,7 +7,8 @@ Below it: marker moments, the marker-based initial guess, the rigid-segment SQP 
 carried by :func:`optimistix.root_find`), its joint Jacobians and its Newton steps (the
 Lagrangian's curvature and the KKT system of the skeleton's tree), the optimistix
 KKT-Newton and augmented-Lagrangian methods, the one
-implicit-differentiation rule, the one padding rule, and the caches of compiled programs
+implicit-differentiation rule, the one padding rule (a trial's frames spread over calls that
+run side by side on the host's cores), and the caches of compiled programs
 (JAX's persistent compilation cache and gojax's program cache; :func:`warm_up` fills them) and
 their tiered compilation (quick programs first, optimised ones once they pay: :func:`use_quick`).
 """
@@ -32,10 +33,11 @@ from ._joint_jacobians import group_jacobians, joint_groups, joint_jacobian
 from ._markers import MissingMarkersWarning, as_marker_array
 from ._moments import MarkerMoments, marker_moments
 from ._newton import al_frame, batched, kkt_frame, kkt_residual
-from ._padding import pad_markers, padded_model
+from ._padding import frame_rows, pad_markers, padded_model
 from ._programs import main_program_labels, program_label
 from ._results import IMPLAUSIBLE, NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import BATCHINGS, COMPILATIONS, AugmentedLagrangian, KKTNewton, Padding, RigidSQP, Solver
+from ._side_by_side import MAX_AUTO_WORKERS, host_workers, side_by_side
 from ._solve import frame_sharding, solve, warm_up
 from ._sqp import full_multipliers, marker_gradient_hessian, natural_marker_gradient, project_to_rigid, solve_sqp
 
@@ -46,7 +48,7 @@ __all__ = [
     "MissingMarkersWarning",
     # the pieces below it
     "as_marker_array", "solve_arrays", "start_arrays", "is_staged", "take_where", "implicit_solution", "kkt_residual", "kkt_frame", "al_frame",
-    "batched", "padded_model", "pad_markers", "frame_sharding", "MarkerMoments", "marker_moments",
+    "batched", "padded_model", "pad_markers", "frame_rows", "host_workers", "side_by_side", "MAX_AUTO_WORKERS", "frame_sharding", "MarkerMoments", "marker_moments",
     "MIN_MARKERS", "frames_with_enough_markers", "initial_guess", "initial_pose", "kabsch_rotation", "solve_sqp", "project_to_rigid",
     "full_multipliers", "joint_jacobian", "joint_groups", "group_jacobians", "marker_gradient_hessian", "natural_marker_gradient",
     # the compilation and program caches and the memory-map guard

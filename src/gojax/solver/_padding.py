@@ -1,9 +1,10 @@
 """The one padding rule: trials of any length and marker set share one compiled program.
 
-:func:`gojax.solve` solves a trial in chunks of a fixed number of frames
-(:attr:`gojax.Padding.chunk_frames`), the last one padded, and lays every segment's markers
-out in a fixed number of slots (:func:`padded_model`). Padding frames and slots are missing
-markers (NaN, weight 0): they change no result and are cut off again.
+:func:`gojax.solve` solves a trial in calls of a fixed number of frames
+(:attr:`gojax.Padding.chunk_frames`), each padded, spread so that the calls can run side by
+side (:func:`frame_rows`), and lays every segment's markers out in a fixed number of slots
+(:func:`padded_model`). Padding frames and slots are missing markers (NaN, weight 0): they
+change no result and are cut off again.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 
 from ..model._model import Model
 
-__all__ = ["padded_model", "pad_markers"]
+__all__ = ["padded_model", "pad_markers", "frame_rows"]
 
 
 #: The padded models of the models solved last (``id(model)`` -> (model, slots, padded, index)): a
@@ -70,15 +71,44 @@ def _padded_model(model: Model, slots: int) -> tuple[Model, np.ndarray]:
     return padded, index
 
 
-def pad_markers(markers: np.ndarray, index: np.ndarray | None, n_frames: int) -> np.ndarray:
+def pad_markers(markers: np.ndarray, index: np.ndarray | None, n_frames: int, rows=None) -> np.ndarray:
     """``markers [F, M, 3]`` laid out as ``[n_frames, slots, 3]`` by ``index`` (or kept in
-    their order when None), NaN elsewhere."""
+    their order when None), each frame in its row of ``rows`` (:func:`frame_rows`; default:
+    the first ``F`` rows), NaN elsewhere."""
     F = markers.shape[0]
     width = markers.shape[1] if index is None else index.size
+    rows = np.arange(F) if rows is None else np.asarray(rows)
     out = np.full((n_frames, width, 3), np.nan)
     if index is None:
-        out[:F] = markers
+        out[rows] = markers
     else:
         have = index >= 0
-        out[:F, have] = markers[:, index[have]]
+        out[np.ix_(rows, np.flatnonzero(have))] = markers[:, index[have]]
     return out
+
+
+def frame_rows(frames: int, chunk: int, block: int = 1, calls: int = 1) -> tuple[np.ndarray, int]:
+    """Where each of ``frames`` frames goes in the rows of calls of ``chunk`` frames:
+    ``(rows [frames], n_rows)``, ``n_rows`` a multiple of ``chunk``.
+
+    The frames keep their order and each call takes a run of them: as few calls as hold the
+    frames, but at least ``calls`` (the calls that run side by side, :attr:`gojax.Padding.workers`)
+    where the frames make that many blocks of ``block`` frames (the blocks that the rigid SQP
+    iterates on, :attr:`gojax.RigidSQP.chunk_frames`), rounded up to a multiple of ``calls``.
+    Each call takes whole blocks (the last frames may make a part of one), as many as the next
+    call or one more, so that calls run side by side end together; the rest of each call is
+    padding. With ``calls=1`` and ``block=chunk``, the frames fill the calls one after the
+    other (rows ``0 .. frames-1``).
+    """
+    if frames <= 0:
+        return np.zeros(0, int), 0
+    calls = max(int(calls), 1)
+    block = max(1, min(int(block), chunk))
+    blocks = -(-frames // block)
+    fewest = -(-blocks // (chunk // block))  # a call holds whole blocks only
+    n_calls = max(fewest, min(blocks, -(-fewest // calls) * calls))
+    per_call = np.full(n_calls, blocks // n_calls) + (np.arange(n_calls) < blocks % n_calls)
+    first = np.concatenate([[0], np.cumsum(per_call)[:-1]]) * block  # each call's first frame
+    frame = np.arange(frames)
+    call = np.searchsorted(first, frame, side="right") - 1
+    return call * chunk + frame - first[call], n_calls * chunk

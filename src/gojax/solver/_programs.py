@@ -30,8 +30,9 @@ from ..model._model import Model
 from ._core import solve_arrays, start_arrays
 from ._results import _SOLUTION_ARRAYS, Solution
 from ._settings import RigidSQP, Solver
+from ._side_by_side import side_by_side
 
-__all__ = ["program_label", "main_program_labels", "staged_solve"]
+__all__ = ["program_label", "main_program_labels", "staged_solve", "solve_calls"]
 
 _COMPILE_EVENTS = (
     PROGRAM_LOAD_EVENT,
@@ -77,6 +78,22 @@ def _solve_chunk(
     arrays, static = model_parts(model, solver)
     out = run_program("solve", _solve_program, static, (arrays, markers, q_init), label=label, quick=quick)
     return Solution(**dict(zip(_SOLUTION_ARRAYS, out)))
+
+
+def solve_calls(model: Model, solver: Solver, markers, q_init, chunk: int, label: str, quick: bool, workers: int):
+    """:func:`_solve_chunk` of every ``chunk`` frames of ``markers`` (and ``q_init``) on one
+    device, ``workers`` calls side by side (:func:`gojax.solver.side_by_side`): the program is
+    made ready first, in this thread (its compilation counted there). Returns the calls' solutions."""
+    arrays, static = model_parts(model, solver)
+
+    def inputs(a):  # device arrays: from numpy, a call would not run beside another
+        q = None if q_init is None else q_init[a : a + chunk]
+        return jax.tree_util.tree_leaves((arrays, jax.device_put(markers[a : a + chunk]), q))
+
+    dynamic = (arrays, markers[:chunk], None if q_init is None else q_init[:chunk])
+    program = prepare_program("solve", _solve_program, static, dynamic, label=label, quick=quick)
+    outs = side_by_side(lambda a: program(*inputs(a)), range(0, markers.shape[0], chunk), workers)
+    return [Solution(**dict(zip(_SOLUTION_ARRAYS, out))) for out in outs]
 
 
 def _one_block(solver: Solver) -> Solver:
@@ -154,8 +171,11 @@ def _from_start(main: Solver) -> Solver:
 @IdentityMemo
 def _main_settings(solver: Solver) -> Solver:
     """The settings of the main program: ``solver`` without its fallback methods (and with the
-    default :attr:`Solver.compilation`: how a program is compiled is not part of what it is)."""
-    return dataclasses.replace(solver, fallback=(), compilation="tiered")
+    default :attr:`Solver.compilation` and :attr:`Padding.workers`: how a program is compiled
+    and how many of its calls run side by side are not part of what it is)."""
+    return dataclasses.replace(
+        solver, fallback=(), compilation="tiered", padding=dataclasses.replace(solver.padding, workers="auto")
+    )
 
 
 @IdentityMemo
@@ -186,10 +206,13 @@ def _from_start_program(static, dynamic) -> tuple:
     return tuple(getattr(sol, f) for f in _SOLUTION_ARRAYS)
 
 
-def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, compilation: str) -> list[Solution]:
+def staged_solve(
+    model: Model, main: Solver, markers: np.ndarray, chunk: int, compilation: str, workers: int = 1
+) -> list[Solution]:
     """The solve of a staged model (:func:`gojax.solver.is_staged`) on one device, ``chunk``
     frames per call (``markers`` has a multiple of ``chunk`` frames; ``main``: the main
-    program's settings, :func:`_main_settings`), as two programs: the spherical first stage
+    program's settings, :func:`_main_settings`), ``workers`` calls side by side
+    (:func:`gojax.solver.side_by_side`), as two programs: the spherical first stage
     (:func:`gojax.solver.start_arrays`, labelled "start") and :func:`solve_arrays` from its
     results (``q_init`` and ``frame_ok``, ``staged="never"``). The same solution as :func:`solve_arrays` of
     ``main`` without ``q_init`` (``tests/test_solver.py``). Programs already in memory are
@@ -205,13 +228,13 @@ def staged_solve(model: Model, main: Solver, markers: np.ndarray, chunk: int, co
     if first is None or solve is None:  # not both in memory: prepared side by side
         first, solve = _prepare_two(start_args, solve_args)
     model_leaves = layout["model_leaves"]  # the programs' inputs: these, then the chunk's
-    parts = []
-    for a in range(0, frames, chunk):  # both programs ready: called without their look-up
-        m = markers[a : a + chunk]
-        start = first(*model_leaves, m)
-        out = solve(*model_leaves, m, *start)
-        parts.append(Solution(**dict(zip(_SOLUTION_ARRAYS, out))))
-    return parts
+
+    def call(a):  # both programs ready: called without their look-up
+        m = jax.device_put(markers[a : a + chunk])  # (from numpy, a call would not run beside another)
+        return solve(*model_leaves, m, *first(*model_leaves, m))
+
+    outs = side_by_side(call, range(0, frames, chunk), workers)
+    return [Solution(**dict(zip(_SOLUTION_ARRAYS, out))) for out in outs]
 
 
 @IdentityMemo

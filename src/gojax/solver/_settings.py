@@ -120,27 +120,37 @@ class Padding(eqx.Module):
     """How :func:`gojax.solve` lays a trial out so that trials share compiled programs.
 
     Attributes:
-        frames: solve the trial ``chunk_frames`` frames per call of one compiled program, the
-            last chunk padded with frames of missing markers (reported nowhere: they are cut
-            off again), so that every trial length shares the program of its joint model
-            (and the persistent compilation cache serves every trial). False: the whole
-            trial in one call, unpadded (a program per trial length).
-        chunk_frames: frames per call (times the number of devices); at most
-            ``chunk_frames - 1`` padding frames per trial. Within a call the rigid SQP's frames
+        frames: solve the trial in calls of ``chunk_frames`` frames of one compiled program,
+            each padded with frames of missing markers (reported nowhere: they are cut off
+            again), so that every trial length shares the program of its joint model (and the
+            persistent compilation cache serves every trial). False: the whole trial in one
+            call, unpadded (a program per trial length).
+        chunk_frames: frames per call (times the number of devices). Within a call the rigid SQP's frames
             step in lock-step in blocks (:attr:`RigidSQP.chunk_frames`), and padding frames take
             no step.
         marker_slots: pad every segment's markers to this many slots (a multiple of 4 at
             least as large as the largest segment's count; 0: no marker padding), so that
             models of different marker sets share one program per joint model.
+        workers: how many calls of the rigid SQP (:class:`RigidSQP` as the method) run side by
+            side, on as many threads (``frames=True``, one device): a trial's frames are spread
+            over at least this many calls where they make that many of its blocks
+            (:func:`gojax.solver.frame_rows`). "auto" (the default): one per core this process
+            may run on, at most 8, on a CPU; one on an accelerator. The solution is the same
+            whatever the number (each frame is solved on its own); it is not part of a compiled
+            program. A per-frame method's calls run one after the other (:mod:`gojax.solver._side_by_side`).
     """
 
     frames: bool = eqx.field(static=True, default=True)
     chunk_frames: int = eqx.field(static=True, default=256)
     marker_slots: int = eqx.field(static=True, default=8)
+    workers: int | str = eqx.field(static=True, default="auto")
 
     def __check_init__(self):
         if int(self.chunk_frames) < 1:
             raise InputError(f"Padding.chunk_frames must be a positive number of frames, got {self.chunk_frames!r}")
+        w = self.workers
+        if not (w == "auto" or (isinstance(w, int) and not isinstance(w, bool) and w >= 1)):
+            raise InputError(f'Padding.workers must be a positive number of calls or "auto", got {w!r}')
 
 
 #: The values of :attr:`Solver.compilation`.

@@ -9,12 +9,13 @@
    that XLA compiles beside the final solve's: ``gojax.solver._programs.staged_solve``), so
    that no frame lands on a wrong assembly branch;
 3. the frames in which a segment has fewer than three visible markers left out (reported as
-   ``TOO_FEW_MARKERS``, not solved), the others cut into chunks of a fixed number of frames
-   (:class:`Padding`, the last chunk padded) and the markers laid out in fixed slots per
-   segment, so that trials of any length and marker set share one compiled program per joint
-   model, kept by the program cache (:func:`gojax.solver.run_program`: traced once per
-   process, and with the persistent cache on, loaded by later processes instead of traced;
-   :func:`warm_up`);
+   ``TOO_FEW_MARKERS``, not solved), the others spread over calls of a fixed number of frames
+   (:class:`Padding`, each call padded; at least one call per core, run side by side:
+   :func:`gojax.solver.frame_rows`, :func:`gojax.solver.side_by_side`) and the markers laid out
+   in fixed slots per segment, so that trials of any length and marker set share one compiled
+   program per joint model, kept by the program cache (:func:`gojax.solver.run_program`: traced
+   once per process, and with the persistent cache on, loaded by later processes instead of
+   traced; :func:`warm_up`);
 4. the fast method on every frame and, outside ``jax.jit``, the fallback methods, each a
    program compiled and run only on the frames the methods before it left, each frame
    started from the solution of the nearest converged frame of its trial (inside
@@ -47,7 +48,7 @@ from ..model._model import Model
 from ._core import is_staged, solve_arrays
 from ._initial import frames_with_enough_markers
 from ._markers import as_marker_array
-from ._padding import pad_markers, padded_model
+from ._padding import frame_rows, pad_markers, padded_model
 from ._programs import (
     _compile_clock,
     _listen_for_compilation,
@@ -55,10 +56,13 @@ from ._programs import (
     _quick,
     _solve_chunk,
     program_label,
+    solve_calls,
     staged_solve,
 )
 from ._results import _SOLUTION_ARRAYS, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import RigidSQP, Solver
+from ._side_by_side import host_workers
+from ._sqp import block_frames
 from ._trial_frames import nearest_converged, with_unsolved_frames
 
 __all__ = ["solve", "warm_up", "frame_sharding", "FALLBACK_CHUNK", "FALLBACK_SQP_CHUNK", "fallback_chunk"]
@@ -100,9 +104,8 @@ def _fallback_settings(solver: Solver, model: Model, started: bool = True) -> li
     then left out of the program (KKT-Newton for one limb with PSS: 4.8 s of compilation
     instead of 7.4 s)."""
     staged = "never" if started or not is_staged(model, solver) else solver.staged
-    return [
-        dataclasses.replace(solver, method=m, fallback=(), staged=staged, compilation="tiered") for m in solver.fallback
-    ]
+    main = _main_settings(solver)  # without fallbacks, compiled as tiered, any number of workers
+    return [dataclasses.replace(main, method=m, staged=staged) for m in solver.fallback]
 
 
 def _concrete(
@@ -115,14 +118,19 @@ def _concrete(
     Returns the solution and the number of frames the fallback re-solved."""
     main = _main_settings(solver)
     if sharding is None and q_init is None and is_staged(model, main):  # two programs (staged_solve)
-        parts = staged_solve(model, main, markers, chunk, solver.compilation)
+        parts = staged_solve(model, main, markers, chunk, solver.compilation, _workers(solver))
         return _fallback(model, solver, _join(parts, True), markers, q_init, starts, positions)
     label = program_label(model.joint_models, main, chunk, q_init is not None)  # once: it reads every joint
-    quick = sharding is None and _quick(solver.compilation, label, markers.shape[0])
-    parts = []
-    for a in range(0, markers.shape[0], chunk):  # dispatched asynchronously, one after the other
-        q = None if q_init is None else q_init[a : a + chunk]
-        parts.append(_solve_chunk(model, main, markers[a : a + chunk], q, sharding, label, quick))
+    if sharding is None:  # calls side by side, on the host's cores
+        quick = _quick(solver.compilation, label, markers.shape[0])
+        parts = solve_calls(model, main, markers, q_init, chunk, label, quick, _workers(solver))
+    else:  # dispatched asynchronously, one after the other, each over the devices
+        parts = [
+            _solve_chunk(
+                model, main, markers[a : a + chunk], None if q_init is None else q_init[a : a + chunk], sharding
+            )
+            for a in range(0, markers.shape[0], chunk)
+        ]
     return _fallback(model, solver, _join(parts, sharding is None), markers, q_init, starts, positions)
 
 
@@ -358,19 +366,20 @@ def _solve_marker_arrays(model_list, markers: list, solver: Solver, devices, q_i
         q0 = q_inits[members[0]]
         staged = False  # whether the spherical first stage ran: on the frames solved that q_init does not start
         if kept.size:
-            if solver.padding.frames:  # fixed-size chunks, the last one padded: one program for any length
-                chunk = solver.padding.chunk_frames * n_dev
-                n = -(-kept.size // chunk) * chunk
-            else:  # the whole trial in one call, unpadded (but for the device count)
-                n = chunk = -(-kept.size // n_dev) * n_dev
-            m_all = pad_markers(m_cat[kept], index, n)
+            rows, n, chunk = _frame_layout(solver, kept.size, n_dev, sharding is not None)
+            m_all = pad_markers(m_cat[kept], index, n, rows)
             if q0 is not None:
-                q0 = jnp.concatenate([jnp.asarray(q0)[kept], jnp.full((n - kept.size,) + q0.shape[1:], jnp.nan)])
-            staged = is_staged(model, solver) and (q0 is None or not bool(np.all(np.isfinite(q0[: kept.size]))))
-            starts = tuple(int(b) for b in np.searchsorted(kept, bounds[:-1]))
-            positions = np.concatenate([kept, total + np.arange(n - kept.size)])
+                q0 = jnp.full((n,) + q0.shape[1:], jnp.nan).at[rows].set(jnp.asarray(q0)[kept])
+            staged = is_staged(model, solver) and (q0 is None or not bool(np.all(np.isfinite(q0[rows]))))
+            first_rows = np.concatenate([rows, [n]])[np.searchsorted(kept, bounds[:-1])]
+            starts = tuple(int(b) for b in first_rows)  # each trial's first row
+            positions = np.full(n, -1)
+            positions[rows] = kept  # each row's frame; padding rows: their last frame's (never converged)
+            positions = np.maximum.accumulate(positions)
             sol, n_fallback = _concrete(solve_model, solver, m_all, q0, sharding, chunk, starts, positions)
             jax.block_until_ready(sol.q)
+            if sharding is None:  # the kept frames, in order (sharded: they are the first rows already)
+                sol = jax.tree_util.tree_map(lambda a, r=rows: np.asarray(a)[r], sol)
         else:
             sol, n_fallback = None, 0
         if kept.size < total:
@@ -423,6 +432,39 @@ def warm_up(model: Model, solver: Solver | None = None, *, fallback: bool = True
             jax.block_until_ready(_solve_chunk(model, settings, missing, q_init, None, label, quick).q)
         seconds[name] = time.perf_counter() - t0
     return seconds
+
+
+def _frame_layout(solver: Solver, frames: int, n_dev: int, sharded: bool) -> tuple[np.ndarray, int, int]:
+    """``(rows, n_rows, chunk)``: the row of each of ``frames`` frames (:func:`frame_rows`), the
+    rows solved and the frames per call. With :attr:`Padding.frames`, calls of
+    ``chunk_frames`` frames (times the number of devices), spread over at least
+    :attr:`Padding.workers` calls side by side unless ``sharded`` (over ``n_dev`` devices);
+    else the whole trial in one call, unpadded (but for the device count)."""
+    if not solver.padding.frames:
+        n = -(-frames // n_dev) * n_dev
+        return np.arange(frames), n, n
+    chunk = solver.padding.chunk_frames * n_dev
+    if sharded:  # the calls run one after the other, each over the devices: filled in turn
+        rows, n = frame_rows(frames, chunk, chunk)
+        return rows, n, chunk
+    workers = _workers(solver)
+    if workers == 1:
+        rows, n = frame_rows(frames, chunk, chunk)
+        return rows, n, chunk
+    rows, n = frame_rows(frames, chunk, block_frames(solver.method.chunk_frames) or 1, workers)
+    return rows, n, chunk
+
+
+def _workers(solver: Solver) -> int:
+    """How many calls of the main program run side by side on one device
+    (:attr:`Padding.workers`): those of the rigid SQP only. A per-frame method's calls run one
+    after the other: two calls of KKT-Newton's program with ``batching="vmap"`` side by side
+    hung in XLA's CPU runtime (jaxlib 0.10.2, 2 cores: on the second solve of 120 frames),
+    where the rigid SQP's ran 27,000 solves side by side (70-300 frames, SSS and PPS) without
+    one (measured with the stress script in ``tests/test_side_by_side.py``'s docstring)."""
+    if not isinstance(solver.method, RigidSQP):
+        return 1
+    return host_workers(solver.padding.workers)
 
 
 def _same_model(a: Model, b: Model) -> bool:

@@ -1,0 +1,82 @@
+"""Calls of a compiled program run side by side, one per core of the host (:attr:`gojax.Padding.workers`).
+
+XLA runs a solve program's operations one after another on one core (they are too small for
+its threads within an operation), and a program's frames iterate block after block. A trial's calls
+(:func:`gojax.solver.frame_rows` spreads its frames over them) are independent, and XLA's CPU
+client runs calls made from different threads at the same time: so :func:`gojax.solve` makes
+them from a pool of threads, one per core (measured on the 2-core machine, IST's 134 frames with
+PPS spread over two calls: 12.8 ms one after the other, 8.5 ms side by side). A frame's result
+does not depend on the call or the block it is solved in (each frame steps on its own, and
+stops on its own), so the solution is the same bit for bit as one call after the other.
+:func:`gojax.solve` runs only the rigid SQP's calls so: two calls of KKT-Newton's
+``batching="vmap"`` program side by side hung in XLA's CPU runtime (jaxlib 0.10.2), where the rigid
+SQP's ran about 30,000 solves side by side without one (``tests/test_side_by_side.py``).
+
+Written here rather than taken from a library: the standard library's thread pool does the
+work; what is gojax's is only that each thread takes the caller's float64 setting (JAX keeps it
+per thread) and waits for its call to finish.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
+
+import jax
+
+from .._errors import InputError
+
+__all__ = ["host_workers", "side_by_side", "MAX_AUTO_WORKERS"]
+
+#: The most calls that "auto" (:attr:`gojax.Padding.workers`) runs side by side.
+MAX_AUTO_WORKERS = 8
+
+_pool: ThreadPoolExecutor | None = None
+_pool_size = 0
+_pool_lock = threading.Lock()
+
+
+def host_workers(workers: int | str) -> int:
+    """How many calls run side by side for :attr:`gojax.Padding.workers`: "auto", the cores
+    this process may run on (at most :data:`MAX_AUTO_WORKERS`) when JAX computes on the CPU, one
+    on an accelerator (whose calls its device runs one after the other anyway); or the number given."""
+    if workers == "auto":
+        if jax.default_backend() != "cpu":
+            return 1
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except AttributeError:  # not on Linux
+            cores = os.cpu_count() or 1
+        return max(1, min(cores, MAX_AUTO_WORKERS))
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError(f'Padding.workers must be a positive number of calls or "auto", got {workers!r}')
+    return workers
+
+
+def _threads(n: int) -> ThreadPoolExecutor:
+    global _pool, _pool_size
+    with _pool_lock:
+        if _pool is None or _pool_size < n:
+            if _pool is not None:
+                _pool.shutdown(wait=False)
+            _pool, _pool_size = ThreadPoolExecutor(max_workers=n, thread_name_prefix="gojax call"), n
+        return _pool
+
+
+def side_by_side(call: Callable, items: Iterable, workers: int) -> list:
+    """``[call(item) for item in items]``, at most ``workers`` of them at a time on threads of one
+    pool (in this thread when one worker or one item), each waited for until its arrays are
+    computed (:func:`jax.block_until_ready`), with the caller's float64 setting. Results in the
+    order of ``items``; the first exception raised in a call is raised here."""
+    items = list(items)
+    if workers <= 1 or len(items) <= 1:
+        return [call(item) for item in items]
+    x64 = bool(jax.config.jax_enable_x64)  # this thread's: gojax's float64 guard sets it per thread
+
+    def run(item):
+        with jax.enable_x64(x64):
+            return jax.block_until_ready(call(item))
+
+    return list(_threads(min(workers, len(items))).map(run, items))
