@@ -4,7 +4,7 @@ whatever the number of calls run at once.
 The rigid SQP's calls run side by side on the host's cores; a per-frame method's do not, since two
 calls of KKT-Newton's ``batching="vmap"`` program side by side hung in XLA's CPU runtime (jaxlib
 0.10.2, 2 cores). The rigid SQP's were stress-tested with a script of this form, for minutes per
-model (SSS and PPS optimised, PPS quick, SHS tiered: about 30,000 solves of 70-300 frames, no hang)::
+model (SSS and PPS optimised, PPS quick, SHS tiered: about 36,000 solves of 70-300 frames, no hang)::
 
     trials = [gj.synthetic.walking_trial(joints=j, n_frames=n, noise_mm=2.0, sta_mm=10.0, seed=n)
               for n in (70, 134, 300)]

@@ -299,7 +299,8 @@ def test_missing_markers_get_zero_weight_and_are_reported():
 def test_frames_without_enough_markers_are_reported_without_being_solved(monkeypatch):
     """A trial of 300 frames of which 200 have only two foot markers: those frames are reported as
     TOO_FEW_MARKERS (NaN coordinates, residuals and multipliers, no step) and cost no chunk: the
-    100 others are solved in one call of the 256-frame program instead of two, with the same
+    100 others are solved in one call of the 256-frame program instead of two (one call at a
+    time; side by side, as many as the cores), with the same
     solution as when they are solved alone; and a trial with no frame to solve runs no program."""
     from gojax.solver import _solve
 
@@ -308,10 +309,11 @@ def test_frames_without_enough_markers_are_reported_without_being_solved(monkeyp
     foot = [i for i, s in enumerate(model.marker_segment) if s == gj.FOOT]
     short = np.r_[0:120, 160:240]  # two runs of frames with two foot markers
     markers[np.ix_(short, foot[2:])] = np.nan
-    calls = []
-    real_chunk = _solve._solve_chunk
-    monkeypatch.setattr(_solve, "_solve_chunk", lambda *a, **k: calls.append(a[2].shape[0]) or real_chunk(*a, **k))
-    sol = gj.solve(model, markers)
+    calls = []  # the rows of each solve's calls
+    real_calls = _solve.solve_calls
+    monkeypatch.setattr(_solve, "solve_calls", lambda *a, **k: calls.append(a[2].shape[0]) or real_calls(*a, **k))
+    one_call = gj.Solver(padding=gj.Padding(workers=1))  # one call at a time: the rows are the calls'
+    sol = gj.solve(model, markers, one_call)
     assert calls == [256]  # one chunk, not ceil(300 / 256) = 2
     res = np.asarray(sol.result)
     np.testing.assert_array_equal(np.flatnonzero(res == TOO_FEW_MARKERS), short)

@@ -187,6 +187,16 @@ def model_parts(model: Model, solver: Solver) -> tuple:
     return arrays, (static, solver)
 
 
+def counted_rows(markers: np.ndarray, chunk: int) -> int:
+    """The frames that the compilation tiers count for calls of ``chunk`` frames of ``markers``
+    (:func:`gojax.solver.use_quick`): the frames with a marker, padded to whole calls as if they
+    filled the calls one after the other (at least one call), whatever the number of calls side
+    by side (:func:`gojax.solver.frame_rows`), so that spreading a trial over the cores does not
+    change when a program's optimised build is compiled."""
+    solved = int(np.count_nonzero(np.isfinite(markers).any(axis=(1, 2))))
+    return max(1, -(-solved // chunk)) * chunk
+
+
 def _quick(compilation: str, label: str, frames: int) -> bool:
     """Whether a call of ``frames`` frames takes the quick program of ``label``
     (:attr:`Solver.compilation`; "tiered": :func:`gojax.solver.use_quick`, which counts them)."""
@@ -221,7 +231,8 @@ def staged_solve(
     layouts, key = _staged_layouts(model, main), (chunk, markers.shape[1:], markers.dtype)
     layout = layouts.get(key) or layouts.setdefault(key, _staged_layout(model, main, chunk, markers))
     frames = markers.shape[0]
-    quick_start, quick = (_quick(compilation, layout[k], frames) for k in ("label_start", "label"))
+    counted = counted_rows(markers, chunk)
+    quick_start, quick = (_quick(compilation, layout[k], counted) for k in ("label_start", "label"))
     start_args = ("start", layout["static_start"], layout["dynamic_start"], layout["label_start"], quick_start)
     solve_args = ("from-start", layout["static"], layout["dynamic"], layout["label"], quick)
     first, solve = (ready_program(n, s, d, label=lb, quick=qk) for n, s, d, lb, qk in (start_args, solve_args))

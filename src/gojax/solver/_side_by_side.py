@@ -10,7 +10,7 @@ does not depend on the call or the block it is solved in (each frame steps on it
 stops on its own), so the solution is the same bit for bit as one call after the other.
 :func:`gojax.solve` runs only the rigid SQP's calls so: two calls of KKT-Newton's
 ``batching="vmap"`` program side by side hung in XLA's CPU runtime (jaxlib 0.10.2), where the rigid
-SQP's ran about 30,000 solves side by side without one (``tests/test_side_by_side.py``).
+SQP's ran about 36,000 solves side by side without one (``tests/test_side_by_side.py``).
 
 Written here rather than taken from a library: the standard library's thread pool does the
 work; what is gojax's is only that each thread takes the caller's float64 setting (JAX keeps it

@@ -55,6 +55,7 @@ from ._programs import (
     _main_settings,
     _quick,
     _solve_chunk,
+    counted_rows,
     program_label,
     solve_calls,
     staged_solve,
@@ -122,7 +123,7 @@ def _concrete(
         return _fallback(model, solver, _join(parts, True), markers, q_init, starts, positions)
     label = program_label(model.joint_models, main, chunk, q_init is not None)  # once: it reads every joint
     if sharding is None:  # calls side by side, on the host's cores
-        quick = _quick(solver.compilation, label, markers.shape[0])
+        quick = _quick(solver.compilation, label, counted_rows(markers, chunk))
         parts = solve_calls(model, main, markers, q_init, chunk, label, quick, _workers(solver))
     else:  # dispatched asynchronously, one after the other, each over the devices
         parts = [
@@ -444,14 +445,11 @@ def _frame_layout(solver: Solver, frames: int, n_dev: int, sharded: bool) -> tup
         n = -(-frames // n_dev) * n_dev
         return np.arange(frames), n, n
     chunk = solver.padding.chunk_frames * n_dev
-    if sharded:  # the calls run one after the other, each over the devices: filled in turn
+    workers = 1 if sharded else _workers(solver)
+    if workers == 1:  # the calls run one after the other (sharded: each over the devices): filled in turn
         rows, n = frame_rows(frames, chunk, chunk)
-        return rows, n, chunk
-    workers = _workers(solver)
-    if workers == 1:
-        rows, n = frame_rows(frames, chunk, chunk)
-        return rows, n, chunk
-    rows, n = frame_rows(frames, chunk, block_frames(solver.method.chunk_frames) or 1, workers)
+    else:
+        rows, n = frame_rows(frames, chunk, block_frames(solver.method.chunk_frames) or 1, workers)
     return rows, n, chunk
 
 
@@ -460,8 +458,8 @@ def _workers(solver: Solver) -> int:
     (:attr:`Padding.workers`): those of the rigid SQP only. A per-frame method's calls run one
     after the other: two calls of KKT-Newton's program with ``batching="vmap"`` side by side
     hung in XLA's CPU runtime (jaxlib 0.10.2, 2 cores: on the second solve of 120 frames),
-    where the rigid SQP's ran 27,000 solves side by side (70-300 frames, SSS and PPS) without
-    one (measured with the stress script in ``tests/test_side_by_side.py``'s docstring)."""
+    where the rigid SQP's ran about 36,000 solves side by side (70-300 frames; SSS, SHS and PPS)
+    without one (the stress script is in ``tests/test_side_by_side.py``'s docstring)."""
     if not isinstance(solver.method, RigidSQP):
         return 1
     return host_workers(solver.padding.workers)
