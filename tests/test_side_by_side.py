@@ -111,26 +111,30 @@ def _same(a: gj.Solution, b: gj.Solution):
 def test_the_solution_is_the_same_bit_for_bit_whatever_the_calls_side_by_side(joints):
     """A staged model (PPS: two programs per call) and a plain one (SSS); 150 frames make five
     blocks of 32, spread over one, two or three calls; frames 40-44 lose a thigh's markers (too
-    few: not solved) and two trials go in one call, so that each frame's row, its trial's first
-    row and the nearest converged frame of a fallback start all move with the calls."""
+    few: not solved) and two trials go in one call, and (SSS) a main method cut short sends frames
+    to the fallback, so that each frame's row, its trial's first row and the nearest converged
+    frame of a fallback start all move with the calls."""
     model, trial, _ = gj.synthetic.walking_trial(joints=joints, n_frames=150, noise_mm=2.0, sta_mm=10.0, seed=5)
     _, other, _ = gj.synthetic.walking_trial(joints=joints, n_frames=70, noise_mm=2.0, sta_mm=10.0, seed=6)
     markers = np.array(trial.select(model.marker_labels))
     thigh = [k for k, s in enumerate(model.marker_segment) if model.segment_names[s].startswith("thigh")]
     markers[40:45, thigh[:-2]] = np.nan
-    # a main method cut short, so that frames go to the fallback and start from converged neighbours
+    # SSS: a main method cut short, so that frames go to the fallback and start from converged
+    # neighbours (the fallback's starts do not depend on the staging; its programs compile slowly)
     short = gj.RigidSQP(max_steps=4)
     sols = {}
     for w in (1, 2, 3):
         pad = gj.Padding(workers=w)
         one = gj.solve(model, markers, gj.Solver(padding=pad))
         two = gj.solve(model, [markers, other], gj.Solver(padding=pad))
-        cut = gj.solve(model, markers, gj.Solver(method=short, padding=pad))
-        sols[w] = (one, *two, cut)
-    one, first, second, cut = sols[1]
+        cut = [gj.solve(model, markers, gj.Solver(method=short, padding=pad))] if joints == "SSS" else []
+        sols[w] = (one, *two, *cut)
+    one, first = sols[1][:2]
     assert np.all(np.asarray(one.result)[40:45] == gj.solver.TOO_FEW_MARKERS)
     assert int(np.sum(one.converged)) == 145
-    assert 0 < int(np.sum(cut.used_fallback)) < 145 and bool(np.all(cut.converged[np.asarray(cut.used_fallback)]))
+    if joints == "SSS":
+        cut = sols[1][3]
+        assert 0 < int(np.sum(cut.used_fallback)) < 145 and bool(np.all(cut.converged[np.asarray(cut.used_fallback)]))
     _same(one, first)  # with another trial in the call, the same
     for w in (2, 3):
         for a, b in zip(sols[1], sols[w]):
