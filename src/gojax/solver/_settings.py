@@ -116,6 +116,13 @@ class AugmentedLagrangian(eqx.Module):
         _check_batching(self.batching)
 
 
+def check_workers(workers) -> None:
+    """Raise :class:`InputError` unless ``workers`` is a value of :attr:`Padding.workers`."""
+    w = workers
+    if not (w == "auto" or (isinstance(w, int) and not isinstance(w, bool) and w >= 1)):
+        raise InputError(f'Padding.workers must be a positive number of calls or "auto", got {w!r}')
+
+
 class Padding(eqx.Module):
     """How :func:`gojax.solve` lays a trial out so that trials share compiled programs.
 
@@ -148,9 +155,7 @@ class Padding(eqx.Module):
     def __check_init__(self):
         if int(self.chunk_frames) < 1:
             raise InputError(f"Padding.chunk_frames must be a positive number of frames, got {self.chunk_frames!r}")
-        w = self.workers
-        if not (w == "auto" or (isinstance(w, int) and not isinstance(w, bool) and w >= 1)):
-            raise InputError(f'Padding.workers must be a positive number of calls or "auto", got {w!r}')
+        check_workers(self.workers)
 
 
 #: The values of :attr:`Solver.compilation`.

@@ -1,11 +1,12 @@
 """Calls of a compiled program run side by side, one per core of the host (:attr:`gojax.Padding.workers`).
 
-XLA runs a solve program's operations one after another on one core (they are too small for
-its threads within an operation), and a program's frames iterate block after block. A trial's calls
-(:func:`gojax.solver.frame_rows` spreads its frames over them) are independent, and XLA's CPU
-client runs calls made from different threads at the same time: so :func:`gojax.solve` makes
-them from a pool of threads, one per core (measured on the 2-core machine, IST's 134 frames with
-PPS spread over two calls: 12.8 ms one after the other, 8.5 ms side by side). A frame's result
+A program's frames iterate block after block, and one call keeps a CPU's cores only partly
+busy (on the 2-core machine XLA's two threads ran at about 50 % each during one call). A trial's
+calls (:func:`gojax.solver.frame_rows` spreads its frames over them) are independent, and XLA's
+CPU client runs calls made from different threads at the same time: so :func:`gojax.solve` makes
+them from a pool of threads, one per core (measured on the 2-core machine, ``gj.solve`` with two
+workers against one: 1000 hard synthetic PPS frames 41.9 -> 28.5 ms, subject01 PPS 13.0 -> 11.0
+ms, IST SSS 7.4 -> 7.8 ms: the short trials gain little, each call having its fixed costs). A frame's result
 does not depend on the call or the block it is solved in (each frame steps on its own, and
 stops on its own), so the solution is the same bit for bit as one call after the other.
 :func:`gojax.solve` runs only the rigid SQP's calls so: two calls of KKT-Newton's
@@ -26,7 +27,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import jax
 
-from .._errors import InputError
+from ._settings import check_workers
 
 __all__ = ["host_workers", "side_by_side", "MAX_AUTO_WORKERS"]
 
@@ -50,8 +51,7 @@ def host_workers(workers: int | str) -> int:
         except AttributeError:  # not on Linux
             cores = os.cpu_count() or 1
         return max(1, min(cores, MAX_AUTO_WORKERS))
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InputError(f'Padding.workers must be a positive number of calls or "auto", got {workers!r}')
+    check_workers(workers)
     return workers
 
 
