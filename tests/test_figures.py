@@ -45,6 +45,8 @@ def _variants():
     one = {k[len("right_") :]: v for k, v in b.items() if k.startswith("right_")}
     solved = {k: np.nan_to_num(v) for k, v in a.items()}
     solved2 = {k: np.nan_to_num(v) for k, v in _angles(120, seed=3)[1].items()}
+    huge = dict(solved2)  # angles of 1e7 deg: matplotlib's own axis, with its power of ten, in two panels
+    huge["right_knee_FE"] = huge["left_knee_FE"] = 1e7 + 1e6 * np.sin(t)
     return [
         (t, angle_panels(a, True, "first: PPS", "gojax PPS")),
         (t2, angle_panels(b, True, "second: SSS", "gojax SSS")),
@@ -59,6 +61,8 @@ def _variants():
         (t, angle_panels(solved2, True, "solved again: SSS", "gojax SSS")),
         (t, angle_panels(a, True, "first: PPS", "gojax PPS")),
         (t, angle_panels(solved2, True, "solved again: SSS", "gojax SSS")),
+        (t, angle_panels(huge, True, "huge: SSS", "gojax SSS")),
+        (t, angle_panels(solved2, True, "solved again: SSS", "gojax SSS")),  # the angle axes as before
     ]
 
 
@@ -296,3 +300,82 @@ def test_a_figure_that_cannot_be_drawn_says_why_and_leaves_the_panels_as_built(t
         _drawing.plot_panels(tmp_path / "broken.png", t, rows, broken, title, size)
     after = _drawing.plot_panels(tmp_path / "after.png", t, rows, curves, title, size)
     assert after.read_bytes() == (tmp_path / "before.png").read_bytes()
+
+
+def _pixels(path_or_bytes):
+    import io
+
+    from PIL import Image
+
+    data = path_or_bytes.read_bytes() if hasattr(path_or_bytes, "read_bytes") else path_or_bytes
+    return np.asarray(Image.open(io.BytesIO(data)).convert("RGB")).astype(int)
+
+
+@pytest.mark.parametrize(
+    "style",
+    [{}, {"ytick.direction": "in", "ytick.major.size": 6.0}, {"ytick.labelsize": 13, "axes.labelpad": 10.0}],
+    ids=["default", "ticks-in", "large-labels"],
+)
+def test_the_angle_axes_are_drawn_as_matplotlibs_own_axes(tmp_path, monkeypatch, style):
+    """Each panel's angle axis is drawn by gojax's AngleAxis (grid lines, marks, tick labels and
+    the row's label, from the axis's locator and formatter): the figure must be the one drawn
+    with matplotlib's own y axes (its ticks, their places, labels and the label placed beside
+    them), pixel for pixel, under matplotlibrc's tick styles too; angles of 1e7 deg (a power of
+    ten over the axis) are drawn by matplotlib's axis in both."""
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    from gojax import _drawing, _panel_drawing
+
+    variants = [_variants()[k] for k in (0, 1, 3, 11)]  # both limbs, other limits and a locked angle, one limb, huge
+    with matplotlib.rc_context(style):
+        drawn = {}
+        for reference in (False, True):
+            monkeypatch.setattr(_panel_drawing.AngleAxis, "matplotlib_axis", reference)
+            _drawing._KEPT_PANELS.clear()
+            drawn[reference] = [
+                _drawing.plot_panels(tmp_path / f"{reference}{k}.png", t, *p).read_bytes()
+                for k, (t, p) in enumerate(variants)
+            ]
+    _drawing._KEPT_PANELS.clear()
+    for k, (ours, theirs) in enumerate(zip(drawn[False], drawn[True])):
+        diff = np.abs(_pixels(ours) - _pixels(theirs)).max(-1)
+        assert not diff.any(), f"figure {k}: {(diff > 0).sum()} pixels differ, by up to {diff.max()}"
+    shifted = np.abs(_pixels(drawn[False][0])[:, 1:] - _pixels(drawn[True][0])[:, :-1]).max(-1)
+    assert (shifted > 8).sum() > 10000  # a figure one pixel off is caught (the check can fail)
+
+
+def test_text_drawn_from_kept_glyphs_is_matplotlibs_text_byte_for_byte(tmp_path, monkeypatch):
+    """The figures' text (tick labels, titles, legends, the rotated axis labels) is blended from
+    glyph images kept per position within a pixel (gojax._panel_drawing.glyph_canvas): every
+    figure must be the one matplotlib's own renderer draws, byte for byte, figures drawn after
+    others (glyphs taken from those) included; and the check that chooses the kept glyphs refuses
+    a renderer that draws its text one pixel off."""
+    matplotlib = pytest.importorskip("matplotlib")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
+
+    from gojax import _drawing, _panel_drawing
+
+    canvas = _panel_drawing.glyph_canvas()
+    if canvas is FigureCanvasAgg:
+        pytest.skip(f"matplotlib {matplotlib.__version__} draws text another way: the figures use its own renderer")
+    variants = _variants()
+    drawn = {}
+    for kept in (True, False):
+        monkeypatch.setattr(_panel_drawing, "_CANVAS", canvas if kept else FigureCanvasAgg)
+        _drawing._KEPT_PANELS.clear()
+        drawn[kept] = [
+            _drawing.plot_panels(tmp_path / f"{kept}{k}.png", t, *p).read_bytes() for k, (t, p) in enumerate(variants)
+        ]
+    _drawing._KEPT_PANELS.clear()
+    assert len(_panel_drawing._GLYPHS) > 50  # glyphs were kept, and drawn again from there
+    for k, (ours, theirs) in enumerate(zip(drawn[True], drawn[False])):
+        assert ours == theirs, f"figure {k} differs from matplotlib's own text"
+    renderer = type(canvas(matplotlib.figure.Figure()).get_renderer())
+    assert renderer is not RendererAgg and _panel_drawing._same_pixels(RendererAgg, renderer)
+
+    class OnePixelOff(RendererAgg):
+        def draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
+            return super().draw_text(gc, x + 1, y, s, prop, angle, ismath, mtext)
+
+    assert not _panel_drawing._same_pixels(RendererAgg, OnePixelOff)

@@ -16,6 +16,7 @@ LAYERS = [
     "_program_keys",
     "_cache",
     "_config",
+    "_panel_drawing",
     "_drawing",
     "_figure_processes",
     "geometry",

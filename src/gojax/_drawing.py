@@ -1,5 +1,6 @@
 """Drawing of the angles figure (``angles.png``) with numpy and matplotlib alone, below every layer
-(it imports no JAX and no other gojax module): :mod:`gojax.data` draws with it, and
+(it imports no JAX, and of gojax only :mod:`gojax._panel_drawing`, loaded by its path when this
+file runs as a script): :mod:`gojax.data` draws with it, and
 :class:`gojax._figure_processes.FigureWorker` runs this file as a script in a second process, which
 draws the figures of a command on another core while the command goes on (``gojax solve`` starts
 it before it imports JAX).
@@ -21,6 +22,16 @@ import threading
 from pathlib import Path
 
 import numpy as np
+
+if __package__:
+    from ._panel_drawing import AngleAxis, glyph_canvas
+else:  # the figure process's script (gojax._figure_processes): no package, so the sibling file by its path
+    import importlib.util
+
+    _spec = importlib.util.spec_from_file_location("_panel_drawing", Path(__file__).with_name("_panel_drawing.py"))
+    _parts = importlib.util.module_from_spec(_spec)
+    _spec.loader.exec_module(_parts)
+    AngleAxis, glyph_canvas = _parts.AngleAxis, _parts.glyph_canvas
 
 __all__ = ["plot_panels", "png_bytes", "frame_ranges", "ANGLE_LAYOUTS"]
 
@@ -103,12 +114,11 @@ class _Panels:
     figure drawn is the same, pixel for pixel (``tests/test_figures.py``)."""
 
     def __init__(self, rows, size, titled: bool):
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
         self.rows = tuple(rows)
         fig = self.figure = Figure(figsize=size, dpi=100)  # 1300 x 900 pixels (one limb), whatever matplotlibrc says
-        FigureCanvasAgg(fig)
+        glyph_canvas()(fig)  # text drawn from kept glyph images, where that gives matplotlib's pixels
         # fixed margins: constrained_layout draws the figure several times over
         top = (0.93 if titled else 0.96) if len(rows) == 3 else (0.94 if titled else 0.965)
         fig.subplots_adjust(
@@ -120,15 +130,13 @@ class _Panels:
                 ax = self.axes[r, c]
                 ax.ticklabel_format(axis="y", useOffset=False)
                 ax.set_title(f"{j} {_PANEL_NAMES[j][c]}", fontsize=9, y=1.0)  # y: no search for a free place
-                if c == 0:  # one y label per row: every panel is in degrees
-                    ax.set_ylabel("angle (deg)")
                 ax.grid(alpha=0.3)
                 if r == len(rows) - 1:
                     ax.set_xlabel("time (s)")
                 else:  # the time axis is drawn under the bottom row only; the rows above get its grid lines
                     ax.xaxis.set_visible(False)
-                if c > 0:  # no y label: none placed beside the tick labels' boxes at every drawing
-                    ax.yaxis.set_label_coords(0.0, 0.5)
+        # the angle axes: drawn by AngleAxis (one label per row: every panel is in degrees)
+        self._angle_axes = [AngleAxis(ax, "angle (deg)" if c == 0 else "") for (r, c), ax in np.ndenumerate(self.axes)]
         self._xlabels_placed = False
         # what every figure of the layout has, pixel for pixel: the background, the panels' own
         # backgrounds and their titles (a quarter of a figure's time); drawn once (_background)
@@ -259,6 +267,9 @@ class _Panels:
             if t.size > 1:  # the whole trial, unsolved ends included (the bands do not widen the limits)
                 lo, hi = float(np.min(t)), float(np.max(t))
                 self.axes[0, 0].set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+            renderer = self.figure.canvas.get_renderer()
+            for axis in self._angle_axes:  # at the angle limits of this figure's curves
+                axis.update(renderer)
             # the vertical grid lines of the rows above the bottom one, whose time axes are not drawn
             # (they had only tick marks and these lines to draw: about 8 % of a figure's time), at the
             # bottom row's time ticks, in the grid's style and place (under the curves)
@@ -296,6 +307,8 @@ class _Panels:
         finally:
             for a in time_axes:
                 a.set_visible(True)
+            for axis in self._angle_axes:
+                axis.restore()
             for artist in added:
                 artist.remove()
             for ax in self.axes.flat:  # limits from the next curves again, as on new panels
