@@ -214,9 +214,11 @@ def test_the_command_says_which_figure_it_could_not_draw(tmp_path, monkeypatch, 
     assert (tmp_path / "angles.csv").exists() and (tmp_path / "summary.json").exists()
 
 
-def test_a_session_draws_its_figures_on_two_processes(tmp_path, monkeypatch):
+@pytest.mark.parametrize("cores", [2, 4])
+def test_a_session_draws_its_figures_on_two_processes_where_cores_are_spare(tmp_path, monkeypatch, cores):
     """`gojax solve` with at least MANY_FIGURES trial x model results starts a second figure
-    process, and every result folder gets its figure."""
+    process on a host of more than FIGURE_CORES cores (one on two cores), and every result
+    folder gets its figure."""
     import shutil
 
     from conftest import shared_data
@@ -228,12 +230,13 @@ def test_a_session_draws_its_figures_on_two_processes(tmp_path, monkeypatch):
         shutil.copy(folder / "subject01_walk1.trc", tmp_path / f"{name}.trc")
     added = []
     monkeypatch.setattr(FigurePool, "add_process", lambda self, add=FigurePool.add_process: added.append(add(self)))
-    assert _solve.MANY_FIGURES <= 4
+    monkeypatch.setattr(_solve, "host_cores", lambda: cores)
+    assert _solve.MANY_FIGURES <= 4 and _solve.FIGURE_CORES == 2
     rc = main(
         ["solve", str(folder / "subject01_static.trc"), str(tmp_path / "a.trc"), str(tmp_path / "b.trc"),
          "--model", "SSS,USS", "--side", "right", "--out", str(tmp_path / "out"), "--quiet"]
     )  # fmt: skip
-    assert rc == 0 and len(added) == 1
+    assert rc == 0 and len(added) == (1 if cores > 2 else 0)
     figures = sorted(p.relative_to(tmp_path / "out").as_posix() for p in (tmp_path / "out").rglob("angles.png"))
     assert figures == ["a/SSS/angles.png", "a/USS/angles.png", "b/SSS/angles.png", "b/USS/angles.png"], figures
 

@@ -8,6 +8,7 @@ then is an error). ``--side right`` or ``--side left`` solves that limb alone, a
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -144,8 +145,9 @@ def _solve_batch(args) -> int:
 
         figures = FigurePool.for_side(getattr(args, "side", None))
     preload = _Preload(args)
-    if figures is not None and len(args.trials) * max(1, len(preload.models)) >= MANY_FIGURES:
-        figures.add_process()  # a session: its figures on a second process too
+    many = len(args.trials) * max(1, len(preload.models)) >= MANY_FIGURES
+    if figures is not None and many and host_cores() > FIGURE_CORES:
+        figures.add_process()  # a session on a host with cores to spare: its figures on a second process too
     try:
         return _solve_all(args, figures)
     finally:
@@ -154,8 +156,24 @@ def _solve_batch(args) -> int:
             figures.close()  # after an error: every figure sent is finished before the command ends
 
 
-#: Figures from which ``gojax solve`` draws on two processes instead of one (each costs its start).
+#: Figures from which ``gojax solve`` draws on two processes instead of one (each costs its start:
+#: about 1.2 s of CPU), on a host of more than :data:`FIGURE_CORES` cores.
 MANY_FIGURES = 4
+#: The cores up to which one figure process draws every figure of a session. On two, one process
+#: keeps up with the solving (a figure of both limbs takes about 70 ms of CPU; a trial and model
+#: solved, checked and written, 100 ms or more) and a second one takes its start from the
+#: solving: measured on the 2-core machine, the session of ``benchmarks/bench_process.py``
+#: (10 trials x 7 models) took 10.96-11.84 s with one figure process against 11.61-12.14 s with
+#: two, and 1.5-1.9 s less CPU (runs alternated, gojax 4175867).
+FIGURE_CORES = 2
+
+
+def host_cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 class _Preload:
