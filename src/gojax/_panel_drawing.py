@@ -54,7 +54,7 @@ class AngleAxis:
             colors=rcParams["grid.color"],
             linewidths=rcParams["grid.linewidth"],
             linestyles=rcParams["grid.linestyle"],
-            alpha=0.3,
+            alpha=0.3,  # the panels' grid (gojax._drawing: ax.grid(alpha=0.3))
             zorder=self.ZORDER,
         )
         self.marks = lines.Line2D(
@@ -123,14 +123,12 @@ class AngleAxis:
             ax.yaxis.set_visible(True)
             ax.yaxis.label.set_text(self.label)
             return
-        from matplotlib.text import Text
-
         self.grid.set_segments([[(0.0, y), (1.0, y)] for y in locs])
         self.grid.set_visible(True)
         self.marks.set_data(np.zeros(len(locs)), locs)
         self.marks.set_visible(self._marked)
         while len(self.texts) < len(locs):
-            self.texts.append(ax.add_artist(Text(0.0, 0.0, "", **self._text)))
+            self.texts.append(ax.add_artist(type(self.name)(0.0, 0.0, "", **self._text)))  # a Text
         for text, y, string in zip(self.texts, locs, strings):
             text.set_y(y)
             text.set_text(string)
