@@ -374,6 +374,15 @@ def test_text_drawn_from_kept_glyphs_is_matplotlibs_text_byte_for_byte(tmp_path,
     assert len(_panel_drawing._GLYPHS) > 50  # glyphs were kept, and drawn again from there
     for k, (ours, theirs) in enumerate(zip(drawn[True], drawn[False])):
         assert ours == theirs, f"figure {k} differs from matplotlib's own text"
+    t, panels = variants[0]  # another font after these figures: its own glyphs, not the kept ones
+    with matplotlib.rc_context({"font.family": "serif"}):
+        serif = {}
+        for kept in (True, False):
+            monkeypatch.setattr(_panel_drawing, "_CANVAS", canvas if kept else FigureCanvasAgg)
+            _drawing._KEPT_PANELS.clear()
+            serif[kept] = _drawing.plot_panels(tmp_path / f"serif{kept}.png", t, *panels).read_bytes()
+    _drawing._KEPT_PANELS.clear()
+    assert serif[True] == serif[False] != drawn[False][0]
     renderer = type(canvas(matplotlib.figure.Figure()).get_renderer())
     assert renderer is not RendererAgg and _panel_drawing._same_pixels(RendererAgg, renderer)
 

@@ -147,7 +147,7 @@ class AngleAxis:
 
 #: The glyph images a process keeps at most (about 100 bytes each; kept again from empty when full).
 GLYPHS_KEPT = 50_000
-_LAYOUTS: dict = {}  # (text, font, features, language, hinting, dpi) -> ((font object, glyph, x, y), ...)
+_LAYOUTS: dict = {}  # (text, font file and size, features, language, hinting, dpi) -> ((font object, glyph, x, y), ...)
 _GLYPHS: dict = {}  # (font object, size, dpi, glyph, matrix, x and y in 1/64 pixel mod 64, antialiased, hinting) -> image
 _CANVAS = None
 
@@ -178,7 +178,9 @@ def _make_canvas():
     needed = (hasattr(RendererAgg, "_draw_text_glyphs_and_boxes"), hasattr(backend_agg, "RenderMode"))
     if not all(needed):
         return FigureCanvasAgg
+    from matplotlib import rcParams
     from matplotlib.backends.backend_agg import RenderMode, get_hinting_flag
+    from matplotlib.font_manager import findfont
 
     class GlyphRenderer(RendererAgg):
         """``RendererAgg`` whose ``draw_text`` blends kept glyph images (see :func:`glyph_canvas`)."""
@@ -190,18 +192,13 @@ def _make_canvas():
             language = mtext.get_language() if mtext is not None else None
             flags = get_hinting_flag()
             size = prop.get_size_in_points()
-            font_key = (
-                tuple(prop.get_family()),
-                prop.get_style(),
-                prop.get_variant(),
-                prop.get_weight(),
-                prop.get_stretch(),
-                size,
-                prop.get_file(),
-                prop.get_math_fontfamily(),
-            )
+            # the font file as matplotlibrc resolves the properties now, and what shapes its glyphs
+            font_key = (findfont(prop), size, rcParams["text.hinting_factor"], rcParams["text.kerning_factor"])
             key = (s, font_key, features, language, flags, self.dpi)
-            layout = _LAYOUTS.get(key)
+            try:
+                layout = _LAYOUTS.get(key)
+            except TypeError:  # font features or a language that cannot be a key: matplotlib's own drawing
+                return super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
             if layout is None:
                 font = self._prepare_font(prop)
                 items = font._layout(s, flags=flags, features=features, language=language)
