@@ -482,3 +482,38 @@ def test_host_work_is_kept_per_model_object_and_never_shared_by_equal_looking_on
     copy = jax.tree_util.tree_map(lambda a: a.copy() if hasattr(a, "copy") else a, other)
     assert copy is not other
     np.testing.assert_array_equal(np.asarray(gj.solve(copy, trial, solver=gj.Solver(compilation="quick")).q), second)
+
+
+@pytest.mark.parametrize("cores", [1, 2, 4])
+def test_a_command_loads_its_programs_on_threads_each_once_in_the_order_it_needs_them(monkeypatch, cores):
+    """`gojax solve` loads the programs of its models ahead (gojax.cli._solve._Preload) on up to
+    PRELOAD_THREADS threads, one per core: every label once, taken in the order the solves need
+    them (a thread takes the next label when its own is loaded), and stop() waits for them."""
+    import threading
+    import time
+    from types import SimpleNamespace
+
+    from gojax import solver
+    from gojax.cli import _solve
+    from gojax.solver import main_program_labels
+
+    taken, threads, lock = [], set(), threading.Lock()
+
+    def load(labels, quick):
+        with lock:
+            taken.extend(labels)
+            threads.add(threading.current_thread().name + str(threading.get_ident()))
+        time.sleep(0.02)  # a program's reading: the other thread takes the next label meanwhile
+        return labels
+
+    monkeypatch.setattr(solver, "preload_programs", load)
+    monkeypatch.setattr(_solve, "host_cores", lambda: cores)
+    args = SimpleNamespace(model="all", side=None, trials=["a.trc", "b.trc"])
+    expected = main_program_labels([{s: m for s in ("right", "left")} for m in _solve._model_names("all")])
+    preload = _solve._Preload(args)
+    for thread in preload._threads:
+        thread.join(timeout=10)
+    preload.stop()
+    assert sorted(taken) == sorted(expected) and len(taken) == len(set(taken))  # each once
+    assert [expected.index(x) for x in taken[:2]] in ([0, 1], [1, 0])  # the first ones first
+    assert len(threads) == min(cores, _solve.PRELOAD_THREADS) == len(preload._threads)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import threading
 from pathlib import Path
 
 __all__ = ["QUICK_OPTIONS", "TIER_FRAMES", "TIERS_INDEX", "QUICK_SLOT", "take_quick", "under_limit", "optimised_ready"]
@@ -48,6 +49,7 @@ QUICK_SLOT = ":quick"
 
 QUICK_FRAMES: dict[str, int] = {}  # label -> frames solved quick, when there is no program folder
 OPTIMISED: set[str] = set()  # keys compiled optimised in this process
+_NOTE_LOCK = threading.Lock()  # held while a thread reads and writes the state (TIERS_INDEX)
 LABELS_OPTIMISED: set[str] = set()  # labels whose programs this process has run optimised
 
 
@@ -59,14 +61,15 @@ def take_quick(label: str, frames: int, folder: Path | None, stored_key: str | N
     optimised). If so, the frames are counted."""
     if label in LABELS_OPTIMISED:
         return False
-    tiers = read(folder) if folder is not None else {"quick_frames": QUICK_FRAMES, "optimised": []}
-    if stored_key is not None and stored_key in tiers["optimised"]:
-        return False
-    if not under_limit(tiers, label, frames):
-        return False
-    tiers["quick_frames"][label] = tiers["quick_frames"].get(label, 0) + int(frames)
-    if folder is not None:
-        write(folder, tiers)
+    with _NOTE_LOCK:
+        tiers = read(folder) if folder is not None else {"quick_frames": QUICK_FRAMES, "optimised": []}
+        if stored_key is not None and stored_key in tiers["optimised"]:
+            return False
+        if not under_limit(tiers, label, frames):
+            return False
+        tiers["quick_frames"][label] = tiers["quick_frames"].get(label, 0) + int(frames)
+        if folder is not None:
+            write(folder, tiers)
     return True
 
 
@@ -89,12 +92,14 @@ def optimised_ready(key: str, in_memory: bool, folder: Path | None, tiers: dict 
 
 
 def note_optimised(folder: Path, key: str) -> None:
-    """Note that the optimised program of ``key`` has been compiled (JAX's cache holds it)."""
+    """Note that the optimised program of ``key`` has been compiled (JAX's cache holds it); one
+    thread at a time reads and writes the note (a command loads its programs on several)."""
     OPTIMISED.add(key)
-    tiers = read(folder)
-    if key not in tiers["optimised"]:
-        tiers["optimised"].append(key)
-        write(folder, tiers)
+    with _NOTE_LOCK:
+        tiers = read(folder)
+        if key not in tiers["optimised"]:
+            tiers["optimised"].append(key)
+            write(folder, tiers)
 
 
 def read(folder: Path) -> dict:

@@ -177,32 +177,38 @@ def host_cores() -> int:
 
 
 class _Preload:
-    """The solver programs that the command will run, loaded in a second thread while it reads and
+    """The solver programs that the command will run, loaded in other threads while it reads and
     calibrates (:func:`gojax.solver.preload_programs`; where earlier commands stored them: a warm
     cache), for the joint models of ``--model`` and the limbs of ``--side`` (both by default: a
-    static with one limb's markers makes that guess useless, not wrong). XLA's reading of a
-    compiled program leaves Python's lock free, so it overlaps this thread's work; a program
-    the solve needs while it is being loaded is waited for, not loaded twice."""
+    static with one limb's markers makes that guess useless, not wrong), in the order the command
+    needs them, by up to :data:`PRELOAD_THREADS` threads (one per core). XLA's reading of a
+    compiled program leaves Python's lock free, so it overlaps this thread's work and the other
+    readings; a program the solve needs while it is being loaded is waited for, not loaded twice."""
 
     def __init__(self, args):
         import threading
+        from collections import deque
 
         from ..model import JOINT_MODELS
         from ..solver import main_program_labels
 
         self.models = [m for m in _model_names(args.model) if m in JOINT_MODELS]
         sides = (args.side,) if args.side in ("right", "left") else ("right", "left")
-        self._labels = main_program_labels([{s: m for s in sides} for m in self.models])
+        self._labels = deque(main_program_labels([{s: m for s in sides} for m in self.models]))
         self._quick = None if compilation(args) == "tiered" else False  # the level the solves will take
         self._stopped = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="gojax-preload", daemon=True)
-        self._thread.start()
+        threads = max(1, min(PRELOAD_THREADS, host_cores(), len(self._labels)))
+        self._threads = [threading.Thread(target=self._run, name="gojax-preload", daemon=True) for _ in range(threads)]
+        for thread in self._threads:
+            thread.start()
 
     def _run(self) -> None:
         from ..solver import preload_programs
 
-        for label in self._labels:
-            if self._stopped.is_set():
+        while not self._stopped.is_set():
+            try:
+                label = self._labels.popleft()  # the next one the command needs (deque: one taker each)
+            except IndexError:
                 return
             try:
                 preload_programs([label], self._quick)
@@ -210,9 +216,14 @@ class _Preload:
                 pass
 
     def stop(self) -> None:
-        """No further program; wait for the one being loaded (none is left half-made at exit)."""
+        """No further program; wait for those being loaded (none is left half-made at exit)."""
         self._stopped.set()
-        self._thread.join()
+        for thread in self._threads:
+            thread.join()
+
+
+#: The threads that load a command's programs at most (:class:`_Preload`), one per core below that.
+PRELOAD_THREADS = 2
 
 
 def compilation(args) -> str:
