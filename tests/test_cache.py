@@ -507,7 +507,7 @@ def test_a_command_loads_its_programs_on_threads_each_once_in_the_order_it_needs
         return labels
 
     monkeypatch.setattr(solver, "preload_programs", load)
-    monkeypatch.setattr(_solve, "host_cores", lambda: cores)
+    monkeypatch.setattr(solver, "host_cores", lambda: cores)
     args = SimpleNamespace(model="all", side=None, trials=["a.trc", "b.trc"])
     expected = main_program_labels([{s: m for s in ("right", "left")} for m in _solve._model_names("all")])
     preload = _solve._Preload(args)

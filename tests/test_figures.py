@@ -222,6 +222,7 @@ def test_a_session_draws_its_figures_on_two_processes_where_cores_are_spare(tmp_
     import shutil
 
     from conftest import shared_data
+    from gojax import solver
     from gojax.cli import _solve
     from gojax.cli._main import main
 
@@ -230,7 +231,7 @@ def test_a_session_draws_its_figures_on_two_processes_where_cores_are_spare(tmp_
         shutil.copy(folder / "subject01_walk1.trc", tmp_path / f"{name}.trc")
     added = []
     monkeypatch.setattr(FigurePool, "add_process", lambda self, add=FigurePool.add_process: added.append(add(self)))
-    monkeypatch.setattr(_solve, "host_cores", lambda: cores)
+    monkeypatch.setattr(solver, "host_cores", lambda: cores)
     assert _solve.MANY_FIGURES <= 4 and _solve.FIGURE_CORES == 2
     rc = main(
         ["solve", str(folder / "subject01_static.trc"), str(tmp_path / "a.trc"), str(tmp_path / "b.trc"),

@@ -8,7 +8,6 @@ then is an error). ``--side right`` or ``--side left`` solves that limb alone, a
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -144,6 +143,8 @@ def _solve_batch(args) -> int:
         from .._figure_processes import FigurePool
 
         figures = FigurePool.for_side(getattr(args, "side", None))
+    from ..solver import host_cores
+
     preload = _Preload(args)
     many = len(args.trials) * max(1, len(preload.models)) >= MANY_FIGURES
     if figures is not None and many and host_cores() > FIGURE_CORES:
@@ -168,14 +169,6 @@ MANY_FIGURES = 4
 FIGURE_CORES = 2
 
 
-def host_cores() -> int:
-    """The cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
-
-
 class _Preload:
     """The solver programs that the command will run, loaded in other threads while it reads and
     calibrates (:func:`gojax.solver.preload_programs`; where earlier commands stored them: a warm
@@ -190,7 +183,7 @@ class _Preload:
         from collections import deque
 
         from ..model import JOINT_MODELS
-        from ..solver import main_program_labels
+        from ..solver import host_cores, main_program_labels
 
         self.models = [m for m in _model_names(args.model) if m in JOINT_MODELS]
         sides = (args.side,) if args.side in ("right", "left") else ("right", "left")

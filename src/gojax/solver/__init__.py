@@ -37,7 +37,7 @@ from ._padding import frame_rows, pad_markers, padded_model
 from ._programs import main_program_labels, program_label
 from ._results import IMPLAUSIBLE, NONFINITE, NOT_CONVERGED, RESULT_NAMES, SUCCESS, TOO_FEW_MARKERS, Solution, Timing
 from ._settings import BATCHINGS, COMPILATIONS, AugmentedLagrangian, KKTNewton, Padding, RigidSQP, Solver
-from ._side_by_side import MAX_AUTO_WORKERS, host_workers, side_by_side
+from ._side_by_side import MAX_AUTO_WORKERS, host_cores, host_workers, side_by_side
 from ._solve import frame_sharding, solve, warm_up
 from ._sqp import full_multipliers, marker_gradient_hessian, natural_marker_gradient, project_to_rigid, solve_sqp
 
@@ -48,7 +48,7 @@ __all__ = [
     "MissingMarkersWarning",
     # the pieces below it
     "as_marker_array", "solve_arrays", "start_arrays", "is_staged", "take_where", "implicit_solution", "kkt_residual", "kkt_frame", "al_frame",
-    "batched", "padded_model", "pad_markers", "frame_rows", "host_workers", "side_by_side", "MAX_AUTO_WORKERS", "frame_sharding", "MarkerMoments", "marker_moments",
+    "batched", "padded_model", "pad_markers", "frame_rows", "host_cores", "host_workers", "side_by_side", "MAX_AUTO_WORKERS", "frame_sharding", "MarkerMoments", "marker_moments",
     "MIN_MARKERS", "frames_with_enough_markers", "initial_guess", "initial_pose", "kabsch_rotation", "solve_sqp", "project_to_rigid",
     "full_multipliers", "joint_jacobian", "joint_groups", "group_jacobians", "marker_gradient_hessian", "natural_marker_gradient",
     # the compilation and program caches and the memory-map guard

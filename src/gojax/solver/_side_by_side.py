@@ -29,7 +29,7 @@ import jax
 
 from ._settings import check_workers
 
-__all__ = ["host_workers", "side_by_side", "MAX_AUTO_WORKERS"]
+__all__ = ["host_cores", "host_workers", "side_by_side", "MAX_AUTO_WORKERS"]
 
 #: The most calls that "auto" (:attr:`gojax.Padding.workers`) runs side by side.
 MAX_AUTO_WORKERS = 8
@@ -39,6 +39,14 @@ _pool_size = 0
 _pool_lock = threading.Lock()
 
 
+def host_cores() -> int:
+    """The cores this process may run on (its CPU affinity; the machine's cores where that is unknown)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def host_workers(workers: int | str) -> int:
     """How many calls run side by side for :attr:`gojax.Padding.workers`: "auto", the cores
     this process may run on (at most :data:`MAX_AUTO_WORKERS`) when JAX computes on the CPU, one
@@ -46,11 +54,7 @@ def host_workers(workers: int | str) -> int:
     if workers == "auto":
         if jax.default_backend() != "cpu":
             return 1
-        try:
-            cores = len(os.sched_getaffinity(0))
-        except AttributeError:  # not on Linux
-            cores = os.cpu_count() or 1
-        return max(1, min(cores, MAX_AUTO_WORKERS))
+        return max(1, min(host_cores(), MAX_AUTO_WORKERS))
     check_workers(workers)
     return workers
 
